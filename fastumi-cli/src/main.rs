@@ -4,6 +4,7 @@
 mod cmd;
 mod output;
 mod registry;
+mod rig_devices;
 
 use std::process::ExitCode;
 

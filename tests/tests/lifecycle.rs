@@ -41,6 +41,7 @@ fn streams() -> (MockPoseTracker, MockCamera) {
                 linear_velocity: None,
                 angular_velocity: None,
                 confidence: Confidence::High,
+                extra: Vec::new(),
             },
         ))
     });

@@ -9,10 +9,11 @@ use fastumi_sdk::collect::{
     SpoolCodec, run_session,
 };
 use fastumi_sdk::episode::{ChannelOrder, WriteOptions};
-use fastumi_sdk::sim::{SimRig, SimRigConfig};
+use fastumi_sdk::sim::SimRigConfig;
 use fastumi_sdk::{Clock, MonotonicClock, RigConfig, SimClock, sim_runtime};
 
 use crate::output::{CmdResult, print_json, print_table};
+use crate::rig_devices;
 
 /// Arguments of `fastumi record`.
 #[derive(Debug, clap::Args)]
@@ -154,26 +155,30 @@ pub fn run(args: Args) -> CmdResult {
         Some(p) => RigConfig::load(p)?,
         None => RigConfig::default(),
     };
-    for (family, section) in [("tracker", &rig.tracker), ("camera", &rig.camera)] {
-        if section.backend != "sim" {
-            return Err(format!(
-                "{family} backend {:?} has no recorder in this build (see `fastumi devices`)",
-                section.backend
-            )
-            .into());
-        }
-    }
     let sim_cfg = SimRigConfig::from_rig(&rig)?;
     let interactive = args.episodes.is_none();
     if !interactive && args.duration.is_none() && args.fixed_steps.is_none() {
         return Err("--episodes needs --duration or --fixed-steps".into());
     }
-    let clock = args
-        .clock
-        .clone()
-        .unwrap_or_else(|| if interactive { "real" } else { "sim" }.into());
-    // Every device of this build's recorder is simulated (checked above); their info
-    // attributes say so, the root `sim` attribute keeps the recorded-data default.
+    let all_sim = rig_devices::all_simulated(&rig);
+    let clock = args.clock.clone().unwrap_or_else(|| {
+        if interactive || !all_sim {
+            "real"
+        } else {
+            "sim"
+        }
+        .into()
+    });
+    if clock == "sim" && !all_sim {
+        return Err(format!(
+            "--clock sim runs simulated devices faster than real time; this rig has a real {} (backend {:?}), which needs --clock real",
+            if rig.tracker.backend != rig_devices::SIM { "tracker" } else { "camera" },
+            if rig.tracker.backend != rig_devices::SIM { &rig.tracker.backend } else { &rig.camera.backend },
+        )
+        .into());
+    }
+    // Each device's info attributes say whether it was simulated; the root `sim` attribute
+    // keeps the recorded-data default.
     let config = collect_config(&args, args.sim_attr.unwrap_or(false))?;
     // Without a keyboard, a simulated operator starts each episode at the start pose, at
     // the beginning of a cycle of the simulated demonstration (as a person would), rather
@@ -195,7 +200,7 @@ pub fn run(args: Args) -> CmdResult {
             let rt = sim_runtime()?;
             rt.block_on(async {
                 let clock = SimClock::auto();
-                session(&sim_cfg, clock, config, &args.out, &plan, interactive).await
+                session(&rig, &sim_cfg, clock, config, &args.out, &plan, interactive).await
             })?
         }
         "real" => {
@@ -205,6 +210,7 @@ pub fn run(args: Args) -> CmdResult {
                 .build()?;
             rt.block_on(async {
                 session(
+                    &rig,
                     &sim_cfg,
                     MonotonicClock::new(),
                     config,
@@ -221,6 +227,7 @@ pub fn run(args: Args) -> CmdResult {
 }
 
 async fn session<K: Clock + Clone + 'static>(
+    rig: &RigConfig,
     sim_cfg: &SimRigConfig,
     clock: K,
     config: CollectConfig,
@@ -228,8 +235,8 @@ async fn session<K: Clock + Clone + 'static>(
     plan: &SessionPlan,
     interactive: bool,
 ) -> Result<SessionReport, Box<dyn std::error::Error + Send + Sync>> {
-    let rig = SimRig::new(sim_cfg, clock.clone())?;
-    let rec = Recorder::new(rig.tracker, rig.camera, clock.clone(), config, out)?;
+    let (tracker, camera) = rig_devices::open_recording_devices(rig, sim_cfg, &clock)?;
+    let rec = Recorder::new(tracker, camera, clock.clone(), config, out)?;
     let (resumed, partial) = rec.resumed_spools();
     if !resumed.is_empty() {
         eprintln!(

@@ -9,6 +9,7 @@
 //! Loops own the cycle and the clock; devices only do I/O.
 
 mod arm;
+mod boxed;
 mod camera;
 mod gripper;
 mod gripper_profiles;

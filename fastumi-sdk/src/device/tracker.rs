@@ -55,6 +55,10 @@ pub struct PoseSample {
     pub angular_velocity: Option<Vector3<f64>>,
     /// How much the device trusts this pose.
     pub confidence: Confidence,
+    /// Device-specific scalars worth keeping beside the pose (a T265's mapper confidence or
+    /// acceleration, a relocalization flag), as `(name, value)`; empty for most devices.
+    /// Names are snake_case with the unit in the name (`accel_x_mps2`).
+    pub extra: Vec<(&'static str, f64)>,
 }
 
 /// A device that streams its own pose.

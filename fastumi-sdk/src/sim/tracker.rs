@@ -259,6 +259,7 @@ impl<C: Clock + 'static> PoseTracker for SimTracker<C> {
                 linear_velocity: Some(o * v),
                 angular_velocity: Some(o * w),
                 confidence,
+                extra: Vec::new(),
             },
         )
         .with_device_time(t_s))
