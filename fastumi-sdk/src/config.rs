@@ -24,44 +24,12 @@
 
 use std::path::Path;
 
-use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
 use crate::sim::ScenarioConfig;
 
-/// One device of a rig: which backend drives it and that backend's settings.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct DeviceSection {
-    /// Backend name, e.g. `sim`, `xarm`, `ur`, `robotiq`.
-    pub backend: String,
-    /// The backend's own settings, parsed by [`DeviceSection::settings_as`].
-    #[serde(default)]
-    pub settings: toml::Table,
-}
-
-impl DeviceSection {
-    /// A section for `backend` with no settings (the backend's defaults).
-    pub fn new(backend: &str) -> Self {
-        DeviceSection {
-            backend: backend.to_string(),
-            settings: toml::Table::new(),
-        }
-    }
-
-    /// Parses the settings into the backend's config struct; errors name the section.
-    pub fn settings_as<T: DeserializeOwned>(&self, section: &str) -> Result<T> {
-        toml::Value::Table(self.settings.clone())
-            .try_into()
-            .map_err(|e: toml::de::Error| {
-                Error::config(
-                    format!("[{section}.settings] (backend {})", self.backend),
-                    e.to_string(),
-                )
-            })
-    }
-}
+pub use fastumi_core::device::DeviceSection;
 
 /// A whole rig.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

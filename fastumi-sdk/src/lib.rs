@@ -1,24 +1,23 @@
 #![doc = include_str!("../README.md")]
 #![warn(missing_docs)]
 
+// The vocabulary lives in the small core crate that backends build on; the SDK re-exports it
+// under the same paths, so `fastumi_sdk::device::Arm` and `fastumi_core::device::Arm` are one
+// trait.
+pub use fastumi_core::{clock, device, error, geometry, pacing, testing};
+
 pub mod aruco;
-pub mod clock;
 pub mod collect;
 pub mod config;
 pub mod convert;
-pub mod device;
 pub mod episode;
-pub mod error;
 pub mod execution;
 pub mod frames;
-pub mod geometry;
 pub mod kinematics;
-pub mod pacing;
 pub mod plot_text;
 pub mod quality;
 pub mod sim;
 pub mod survey;
-pub mod testing;
 pub mod umi_zarr;
 
 pub use clock::{Clock, MonotonicClock, SimClock, Timestamp, sim_runtime};
@@ -34,7 +33,7 @@ pub use geometry::Pose;
 /// Mocks of the device traits, for tests of code generic over them.
 #[cfg(any(test, feature = "mock"))]
 pub mod mock {
-    pub use crate::device::{MockArm, MockCamera, MockGripper, MockPoseTracker};
+    pub use fastumi_core::mock::*;
 }
 
 /// The names most programs need.

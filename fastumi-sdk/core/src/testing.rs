@@ -5,6 +5,8 @@
 //! fails now and then although the backend is right. Wait for the condition instead, with a
 //! bound generous enough for a loaded CI host, and measure latencies in benchmarks.
 
+pub mod conformance;
+
 use std::future::Future;
 use std::time::{Duration, Instant};
 
@@ -20,7 +22,7 @@ pub const EVENTUALLY: Duration = Duration::from_secs(5);
 ///
 /// ```
 /// # use std::time::Duration;
-/// # use fastumi_sdk::testing::Patience;
+/// # use fastumi_core::testing::Patience;
 /// # tokio::runtime::Builder::new_current_thread().enable_time().build().unwrap().block_on(async {
 /// let mut polls = 0;
 /// let mut patience = Patience::new("three polls", Duration::from_secs(1));
@@ -74,7 +76,7 @@ impl Patience {
 ///
 /// ```
 /// # use std::time::Duration;
-/// # use fastumi_sdk::testing::eventually;
+/// # use fastumi_core::testing::eventually;
 /// # tokio::runtime::Builder::new_current_thread().enable_time().build().unwrap().block_on(async {
 /// let start = std::time::Instant::now();
 /// let waited = eventually("20 ms to pass", Duration::from_secs(1), || async {

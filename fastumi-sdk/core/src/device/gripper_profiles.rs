@@ -55,19 +55,19 @@ pub const PROFILE_FIELDS: [&str; 7] = [
 const BUILT_IN: [(&str, &str); 4] = [
     (
         "handheld-parallel",
-        include_str!("../../../grippers/profiles/handheld-parallel.toml"),
+        include_str!("../../../../grippers/profiles/handheld-parallel.toml"),
     ),
     (
         "xarm-gripper",
-        include_str!("../../../grippers/profiles/xarm-gripper.toml"),
+        include_str!("../../../../grippers/profiles/xarm-gripper.toml"),
     ),
     (
         "robotiq-2f85",
-        include_str!("../../../grippers/profiles/robotiq-2f85.toml"),
+        include_str!("../../../../grippers/profiles/robotiq-2f85.toml"),
     ),
     (
         "robotiq-2f140",
-        include_str!("../../../grippers/profiles/robotiq-2f140.toml"),
+        include_str!("../../../../grippers/profiles/robotiq-2f140.toml"),
     ),
 ];
 
@@ -145,7 +145,7 @@ mod tests {
 
     #[test]
     fn every_profile_file_parses_with_full_provenance() {
-        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../grippers/profiles");
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../grippers/profiles");
         let mut seen = 0;
         for entry in std::fs::read_dir(&dir).unwrap() {
             let path = entry.unwrap().path();
@@ -177,7 +177,7 @@ mod tests {
 
     #[test]
     fn missing_provenance_and_unknown_names_are_errors() {
-        let text = include_str!("../../../grippers/profiles/xarm-gripper.toml");
+        let text = include_str!("../../../../grippers/profiles/xarm-gripper.toml");
         let cut: String = text
             .lines()
             .filter(|l| !l.starts_with("\"compensation.d_close_m\""))

@@ -14,6 +14,7 @@ mod camera;
 mod gripper;
 mod gripper_profiles;
 mod rtu;
+mod section;
 mod tracker;
 
 pub use arm::{Arm, ArmModel, JointLimits, JointState};
@@ -21,6 +22,7 @@ pub use camera::{Camera, Frame, PixelFormat};
 pub use gripper::{CompensationProfile, Gripper, GripperCommand, GripperProfile};
 pub use gripper_profiles::{GripperProfileFile, PROFILE_FIELDS, Provenance, ValueStatus};
 pub use rtu::{RtuSlave, RtuTunnel};
+pub use section::DeviceSection;
 pub use tracker::{Confidence, PoseSample, PoseTracker};
 
 #[cfg(any(test, feature = "mock"))]

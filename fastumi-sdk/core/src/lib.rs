@@ -1,0 +1,35 @@
+#![doc = include_str!("../README.md")]
+#![warn(missing_docs)]
+
+pub mod clock;
+pub mod device;
+pub mod error;
+pub mod geometry;
+pub mod pacing;
+pub mod testing;
+
+pub use clock::{Clock, MonotonicClock, SimClock, Timestamp, sim_runtime};
+pub use device::{
+    Arm, ArmModel, Camera, CompensationProfile, Confidence, DeviceInfo, DeviceSection, Frame,
+    Gripper, GripperCommand, GripperProfile, JointLimits, JointState, PixelFormat, PoseSample,
+    PoseTracker, Stamped,
+};
+pub use error::{Error, ErrorKind, Result};
+pub use geometry::Pose;
+
+/// Mocks of the device traits, for tests of code generic over them.
+#[cfg(any(test, feature = "mock"))]
+pub mod mock {
+    pub use crate::device::{MockArm, MockCamera, MockGripper, MockPoseTracker};
+}
+
+/// The names most programs need.
+pub mod prelude {
+    pub use crate::clock::{Clock, MonotonicClock, SimClock, Timestamp};
+    pub use crate::device::{
+        Arm, Camera, Confidence, Frame, Gripper, GripperCommand, PixelFormat, PoseSample,
+        PoseTracker, Stamped,
+    };
+    pub use crate::error::{Error, ErrorKind, Result};
+    pub use crate::geometry::Pose;
+}
