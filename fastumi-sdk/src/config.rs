@@ -27,7 +27,7 @@ use std::path::Path;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
-use crate::sim::ScenarioConfig;
+use crate::sim::{ScenarioConfig, SimRigConfig};
 
 pub use fastumi_core::device::DeviceSection;
 
@@ -97,6 +97,29 @@ impl RigConfig {
         let path = path.as_ref();
         let text = std::fs::read_to_string(path).map_err(|e| Error::io("reading", path, e))?;
         Self::from_toml_str(&text, &path.display().to_string())
+    }
+}
+
+// Reading a rig file into the simulated devices' settings is the rig file's business: the
+// simulators know nothing of rig files (so `sim` does not import `config`).
+impl SimRigConfig {
+    /// The simulated parts of a rig file: each device whose backend is `sim` takes its
+    /// settings from the file, the others keep their defaults.
+    pub fn from_rig(rig: &RigConfig) -> Result<Self> {
+        let mut c = SimRigConfig {
+            scenario: rig.scenario.clone().unwrap_or_default(),
+            ..Default::default()
+        };
+        if rig.tracker.backend == "sim" {
+            c.tracker = rig.tracker.settings_as("tracker")?;
+        }
+        if rig.camera.backend == "sim" {
+            c.camera = rig.camera.settings_as("camera")?;
+        }
+        if let Some(arm) = rig.arm.as_ref().filter(|a| a.backend == "sim") {
+            c.arm = arm.settings_as("arm")?;
+        }
+        Ok(c)
     }
 }
 

@@ -4,7 +4,7 @@ use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::Duration;
 
 use async_trait::async_trait;
-use fastumi_sdk::{
+use fastumi_core::{
     Arm, ArmModel, Clock, DeviceInfo, Error, JointState, Result, Stamped, Timestamp,
 };
 use tokio::io::AsyncWriteExt;
@@ -13,7 +13,7 @@ use tokio::net::tcp::OwnedWriteHalf;
 use tokio::sync::watch;
 use tokio::task::JoinHandle;
 
-use fastumi_sdk::pacing::before_deadline;
+use fastumi_core::pacing::before_deadline;
 
 use crate::config::UrConfig;
 use crate::error::UrError;
@@ -357,7 +357,8 @@ impl UrArm {
         })
     }
 
-    /// A UR5e at the address in `config`.
+    /// A UR5e at the address in `config`, with the SDK's built-in model (`sim` feature).
+    #[cfg(feature = "sim")]
     pub fn ur5e(config: UrConfig, clock: impl Clock + 'static) -> Result<Self> {
         Self::new(config, fastumi_sdk::kinematics::robots::ur5e(), clock)
     }

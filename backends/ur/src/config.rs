@@ -2,7 +2,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use fastumi_sdk::{Error, Result};
+use fastumi_core::{Error, Result};
 
 /// Settings of [`UrArm`](crate::UrArm).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -70,16 +70,12 @@ impl UrConfig {
         Ok(c)
     }
 
-    /// Reads the `[arm.settings]` of a rig whose arm backend is `ur`.
-    pub fn from_rig(rig: &fastumi_sdk::RigConfig) -> Result<Self> {
-        let arm = rig
-            .arm
-            .as_ref()
-            .ok_or_else(|| Error::config(format!("rig {}", rig.name), "has no [arm] section"))?;
+    /// Reads the settings of a rig's `[arm]` section whose backend is `ur`.
+    pub fn from_rig_section(arm: &fastumi_core::DeviceSection) -> Result<Self> {
         if arm.backend != "ur" {
             return Err(Error::config(
-                format!("rig {}", rig.name),
-                format!("arm backend is {:?}, not \"ur\"", arm.backend),
+                "[arm]",
+                format!("backend is {:?}, not \"ur\"", arm.backend),
             ));
         }
         let c: UrConfig = arm.settings_as("arm")?;
@@ -150,7 +146,7 @@ mod tests {
             "/../../examples/rigs/ur5e-robotiq.toml"
         );
         let rig = fastumi_sdk::RigConfig::load(path).unwrap();
-        let c = UrConfig::from_rig(&rig).unwrap();
+        let c = UrConfig::from_rig_section(rig.arm.as_ref().unwrap()).unwrap();
         assert_eq!((c.host.as_str(), c.rtde_port), ("127.0.0.1", 30004));
     }
 

@@ -1,8 +1,8 @@
-//! The UR backend's own errors, and how they map into the SDK's [`fastumi_sdk::Error`].
+//! The UR backend's own errors, and how they map into the SDK's [`fastumi_core::Error`].
 
 use std::time::Duration;
 
-use fastumi_sdk::{Error, ErrorKind};
+use fastumi_core::{Error, ErrorKind};
 
 use crate::protocol::DecodeError;
 use crate::status::SafetyMode;

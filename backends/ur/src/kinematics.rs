@@ -1,7 +1,7 @@
 //! Forward kinematics for the TCP pose the simulator reports (`actual_TCP_pose`), in UR's
 //! convention: `[x, y, z, rx, ry, rz]`, metres and a rotation vector (axis times angle, rad).
 
-use fastumi_sdk::{ArmModel, Error, Result};
+use fastumi_core::{ArmModel, Error, Result};
 use nalgebra::Isometry3;
 
 /// The flange pose of an arm model as a function of its joints.

@@ -4,7 +4,7 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use async_trait::async_trait;
-use fastumi_sdk::{
+use fastumi_core::{
     Arm, ArmModel, Clock, DeviceInfo, Error, JointState, Pose, Result, Stamped, Timestamp,
 };
 use nalgebra::{Isometry3, Translation3, UnitQuaternion};
@@ -72,7 +72,8 @@ impl<C: Clock + Clone + 'static> XArm<C> {
     }
 
     /// An arm with `config` and the SDK's built-in model of `config.model`
-    /// ([`crate::model::builtin_model`]).
+    /// (`crate::model::builtin_model`, with the `sim` feature).
+    #[cfg(feature = "sim")]
     pub fn from_config(config: XArmConfig, clock: C) -> Result<Self> {
         let model = crate::model::builtin_model(config.model)?;
         Self::new(config, model, clock)

@@ -1,9 +1,9 @@
-//! The backend's own error, mapped into [`fastumi_sdk::Error`] with the kind generic code
+//! The backend's own error, mapped into [`fastumi_core::Error`] with the kind generic code
 //! branches on.
 
 use std::time::Duration;
 
-use fastumi_sdk::{Error, ErrorKind};
+use fastumi_core::{Error, ErrorKind};
 
 use crate::codes::{error_meaning, warning_meaning};
 

@@ -1,6 +1,7 @@
 #![doc = include_str!("../README.md")]
 #![warn(missing_docs)]
 
+#[cfg(feature = "sim")]
 pub mod bench;
 mod client;
 pub mod codes;
@@ -10,6 +11,7 @@ pub mod error;
 pub mod model;
 pub mod protocol;
 mod report;
+#[cfg(feature = "sim")]
 pub mod sim;
 pub mod tool_bus;
 

@@ -4,8 +4,8 @@
 use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::Duration;
 
-use fastumi_sdk::pacing::before_deadline;
-use fastumi_sdk::{Clock, Timestamp};
+use fastumi_core::pacing::before_deadline;
+use fastumi_core::{Clock, Timestamp};
 use tokio::io::AsyncReadExt;
 use tokio::net::TcpStream;
 use tokio::task::JoinHandle;

@@ -1,13 +1,13 @@
 //! The tool RS-485 as a Modbus RTU bus for any device on the flange: its speed (tool
 //! registers through codes 127/128) and [`XArmToolBus`], an
-//! `fastumi_sdk::device::RtuTunnel` over code 124 on the arm's own connection.
+//! `fastumi_core::device::RtuTunnel` over code 124 on the arm's own connection.
 
 use std::sync::Arc;
 use std::time::Duration;
 
 use async_trait::async_trait;
-use fastumi_sdk::device::RtuTunnel;
-use fastumi_sdk::{Clock, Error, Result};
+use fastumi_core::device::RtuTunnel;
+use fastumi_core::{Clock, Error, Result};
 
 use crate::codes::cmd;
 use crate::connection::{CommandKind, SharedConnection, TOOL_RS485_HOST_ID, XArmConnection};

@@ -16,6 +16,7 @@ pub mod ik;
 pub mod inspect;
 pub mod record;
 pub mod replay;
+pub mod serve;
 pub mod sim;
 pub mod sim_robotiq;
 pub mod sim_ur;

@@ -5,7 +5,7 @@ use std::process::ExitCode;
 use fastumi_ur::sim::{UrSimConfig, UrSimulator};
 use serde::Serialize;
 
-use super::sim::ServeArgs;
+use super::serve::ServeArgs;
 use crate::output::{CmdResult, print_json};
 
 /// Arguments of `fastumi sim ur`.

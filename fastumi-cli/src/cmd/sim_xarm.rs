@@ -9,7 +9,7 @@ use fastumi_xarm::model::{DEFAULT_ACCEL_JERK, builtin_model, model_from_urdf};
 use fastumi_xarm::sim::{SimPorts, XArmSimConfig, XArmSimulator};
 use serde::Serialize;
 
-use super::sim::ServeArgs;
+use super::serve::ServeArgs;
 use crate::output::CmdResult;
 
 /// Arguments of `fastumi sim xarm`.

@@ -8,6 +8,8 @@ use nalgebra::{Translation3, UnitQuaternion};
 use super::arm_kinematics::LoopKinematics;
 use super::config::ExecutionConfig;
 use super::replay::{DemoEpisode, ReplayReport, ReplaySeries};
+// Defined beside the report that carries it, so `replay` needs nothing from this module.
+pub use super::replay::StartChoice;
 use crate::device::{ArmModel, GripperProfile};
 use crate::episode::{AttrValue, Episode, QposLayout, read_episode};
 use crate::error::{Error, Result};
@@ -188,20 +190,6 @@ fn step_period(t: &[f64]) -> Option<f64> {
     }
     d.sort_by(f64::total_cmp);
     d.get(d.len() / 2).copied()
-}
-
-/// The start configuration [`replay_demo`] picked, and why.
-#[derive(Debug, Clone, PartialEq, serde::Serialize)]
-pub struct StartChoice {
-    /// Joints at the demonstration's first (compensated) pose.
-    pub joints: Vec<f64>,
-    /// Distinct start configurations (IK branches) tried.
-    pub candidates: usize,
-    /// How many of them carry IK through the whole demonstration.
-    pub feasible: usize,
-    /// Smallest distance of any joint to its position limit along the demonstration, from
-    /// the chosen start (rad).
-    pub min_margin_rad: f64,
 }
 
 /// How far a seeded IK chain from one start configuration got along a demonstration.

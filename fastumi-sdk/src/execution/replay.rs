@@ -115,6 +115,20 @@ pub struct JointPeaks {
     pub jerk: [f64; 2],
 }
 
+/// The start configuration `episode_replay::replay_demo` picked, and why.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct StartChoice {
+    /// Joints at the demonstration's first (compensated) pose.
+    pub joints: Vec<f64>,
+    /// Distinct start configurations (IK branches) tried.
+    pub candidates: usize,
+    /// How many of them carry IK through the whole demonstration.
+    pub feasible: usize,
+    /// Smallest distance of any joint to its position limit along the demonstration, from
+    /// the chosen start (rad).
+    pub min_margin_rad: f64,
+}
+
 /// The figures of a replay.
 #[derive(Debug, Clone, Serialize)]
 pub struct ReplayReport {
@@ -140,10 +154,8 @@ pub struct ReplayReport {
     pub tracking_joints: Vec<JointPeaks>,
     /// Time of the largest position error from the first tracked cycle (s).
     pub tracking_max_at_s: f64,
-    /// The start configuration, when [`episode_replay::replay_demo`] chose it.
-    ///
-    /// [`episode_replay::replay_demo`]: super::episode_replay::replay_demo
-    pub start: Option<super::episode_replay::StartChoice>,
+    /// The start configuration, when `episode_replay::replay_demo` chose it.
+    pub start: Option<StartChoice>,
     /// The move to the start configuration, when the arm started elsewhere (its cycles are
     /// not in the tracking figures).
     pub approach: Option<ApproachReport>,

@@ -12,6 +12,7 @@
 //! pipeline, not the simulator, as what a benchmark measures.
 
 use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
 use async_trait::async_trait;
@@ -124,6 +125,9 @@ pub struct SimCamera<C> {
     spans: Vec<(usize, usize)>,
     started_at: Option<Timestamp>,
     next_index: u64,
+    /// Set by [`Self::stall_switch`]'s holder: the stream goes silent at once, as with
+    /// `stall_at_s`.
+    stalled: Arc<AtomicBool>,
 }
 
 impl<C: Clock> SimCamera<C> {
@@ -190,7 +194,15 @@ impl<C: Clock> SimCamera<C> {
             clock,
             started_at: None,
             next_index: 0,
+            stalled: Arc::new(AtomicBool::new(false)),
         })
+    }
+
+    /// A switch that stalls the stream while the device runs (store `true`): the fault
+    /// `stall_at_s` injects at a set time, for tests that decide when (the conformance
+    /// suites' stall injector).
+    pub fn stall_switch(&self) -> Arc<AtomicBool> {
+        self.stalled.clone()
     }
 
     /// The gripper opening (m) visible at `t_s` seconds after start.
@@ -487,9 +499,7 @@ impl<C: Clock + 'static> Camera for SimCamera<C> {
             return Err(Error::not_enabled("sim camera", "next_frame", "start()"));
         };
         let t_s = self.next_index as f64 / self.config.rate_hz;
-        if let Some(stall) = self.config.stall_at_s
-            && t_s >= stall
-        {
+        if self.stalled.load(Ordering::SeqCst) || self.config.stall_at_s.is_some_and(|s| t_s >= s) {
             let timeout = Duration::from_secs_f64(self.config.timeout_s.max(0.0));
             self.clock.sleep(timeout).await;
             return Err(Error::Timeout {

@@ -31,7 +31,6 @@ pub use scenario::{Scenario, ScenarioConfig};
 pub use tracker::{ConfidenceStretch, SimTracker, SimTrackerConfig};
 
 use crate::clock::Clock;
-use crate::config::RigConfig;
 use crate::device::GripperProfile;
 use crate::error::{Error, Result};
 
@@ -49,27 +48,6 @@ pub struct SimRigConfig {
     pub arm: SimArmConfig,
     /// The gripper's profile; default: the handheld parallel gripper.
     pub gripper: Option<GripperProfile>,
-}
-
-impl SimRigConfig {
-    /// The simulated parts of a rig file: each device whose backend is `sim` takes its
-    /// settings from the file, the others keep their defaults.
-    pub fn from_rig(rig: &RigConfig) -> Result<Self> {
-        let mut c = SimRigConfig {
-            scenario: rig.scenario.clone().unwrap_or_default(),
-            ..Default::default()
-        };
-        if rig.tracker.backend == "sim" {
-            c.tracker = rig.tracker.settings_as("tracker")?;
-        }
-        if rig.camera.backend == "sim" {
-            c.camera = rig.camera.settings_as("camera")?;
-        }
-        if let Some(arm) = rig.arm.as_ref().filter(|a| a.backend == "sim") {
-            c.arm = arm.settings_as("arm")?;
-        }
-        Ok(c)
-    }
 }
 
 /// A complete simulated rig on one clock.

@@ -1,6 +1,7 @@
 //! A simulated visual-inertial tracker that behaves like a T265.
 
 use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
 use async_trait::async_trait;
@@ -83,6 +84,9 @@ pub struct SimTracker<C> {
     rng: SimRng,
     started_at: Option<Timestamp>,
     next_index: u64,
+    /// Set by [`Self::stall_switch`]'s holder: the stream goes silent at once, as with
+    /// `stall_at_s`.
+    stalled: Arc<AtomicBool>,
     /// Where tracking was (re)initialized: reported poses are relative to it.
     origin: Pose,
     /// When drift started accumulating (the start or the last reset), s since start.
@@ -112,12 +116,20 @@ impl<C: Clock> SimTracker<C> {
             rng,
             started_at: None,
             next_index: 0,
+            stalled: Arc::new(AtomicBool::new(false)),
             origin: Pose::identity(),
             drift_since_s: 0.0,
             drift_dir,
             dropouts: Vec::new(),
             last_good: Pose::identity(),
         })
+    }
+
+    /// A switch that stalls the stream while the device runs (store `true`): the fault
+    /// `stall_at_s` injects at a set time, for tests that decide when (the conformance
+    /// suites' stall injector).
+    pub fn stall_switch(&self) -> Arc<AtomicBool> {
+        self.stalled.clone()
     }
 
     /// The true pose at `t_s` seconds after start, in the tracker's reported frame (before
@@ -198,9 +210,7 @@ impl<C: Clock + 'static> PoseTracker for SimTracker<C> {
             return Err(Error::not_enabled("sim tracker", "next_sample", "start()"));
         };
         let t_s = self.next_index as f64 / self.config.rate_hz;
-        if let Some(stall) = self.config.stall_at_s
-            && t_s >= stall
-        {
+        if self.stalled.load(Ordering::SeqCst) || self.config.stall_at_s.is_some_and(|s| t_s >= s) {
             let timeout = Duration::from_secs_f64(self.config.timeout_s.max(0.0));
             self.clock.sleep(timeout).await;
             return Err(Error::Timeout {

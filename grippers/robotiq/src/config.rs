@@ -12,7 +12,7 @@
 
 use std::time::Duration;
 
-use fastumi_sdk::{Error, Result};
+use fastumi_core::{Error, Result};
 use serde::{Deserialize, Serialize};
 
 use crate::profile::{EncoderRange, ROBOTIQ_2F85};

@@ -2,7 +2,7 @@
 
 use std::time::Duration;
 
-use fastumi_sdk::{Error, ErrorKind};
+use fastumi_core::{Error, ErrorKind};
 
 use crate::registers::fault_info;
 

@@ -4,8 +4,8 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use async_trait::async_trait;
-use fastumi_sdk::device::RtuTunnel;
-use fastumi_sdk::{
+use fastumi_core::device::RtuTunnel;
+use fastumi_core::{
     Clock, DeviceInfo, DeviceSection, Error, Gripper, GripperCommand, GripperProfile, Result,
     Stamped, Timestamp,
 };

@@ -6,6 +6,7 @@ pub mod error;
 pub mod gripper;
 pub mod profile;
 pub mod registers;
+#[cfg(feature = "sim")]
 pub mod sim;
 pub mod urcap;
 
@@ -13,4 +14,5 @@ pub use config::{RobotiqConfig, Transport};
 pub use error::RobotiqError;
 pub use gripper::{MoveOutcome, RobotiqGripper, needs_reactivation};
 pub use profile::{EncoderRange, resolve_profile, robotiq_2f85, robotiq_2f140};
+#[cfg(feature = "sim")]
 pub use sim::{RobotiqSim, RobotiqSimSettings};

@@ -3,7 +3,7 @@
 
 use std::path::Path;
 
-use fastumi_sdk::{Error, GripperProfile, Result};
+use fastumi_core::{Error, GripperProfile, Result};
 use serde::{Deserialize, Serialize};
 
 /// Name of the built-in 2F-85 profile.

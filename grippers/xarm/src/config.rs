@@ -2,7 +2,7 @@
 
 use std::time::Duration;
 
-use fastumi_sdk::{Error, Result};
+use fastumi_core::{Error, Result};
 use serde::{Deserialize, Serialize};
 
 /// Settings of the xArm Gripper.

@@ -4,7 +4,7 @@ use std::path::Path;
 use std::sync::Arc;
 
 use async_trait::async_trait;
-use fastumi_sdk::{
+use fastumi_core::{
     Clock, DeviceInfo, DeviceSection, Error, Gripper, GripperCommand, GripperProfile, Result,
     Stamped,
 };

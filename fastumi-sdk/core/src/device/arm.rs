@@ -64,10 +64,11 @@ pub struct ArmModel {
 }
 
 impl ArmModel {
-    /// Reads the serial chain of a URDF from its root link to `tip_link`.
+    /// Reads the serial chain of a URDF from its root link to `tip_link` (`urdf` feature).
     ///
     /// URDF carries position and velocity limits but no acceleration or jerk limits, so those
     /// come in `accel_jerk`, one `(acceleration, jerk)` pair per movable joint in chain order.
+    #[cfg(feature = "urdf")]
     pub fn from_urdf(
         name: &str,
         urdf: &str,
@@ -249,6 +250,7 @@ mod tests {
         <origin xyz="0 0 0.5"/><axis xyz="0 1 0"/><limit lower="-2" upper="2" velocity="3" effort="1"/></joint>
     </robot>"#;
 
+    #[cfg(feature = "urdf")]
     #[test]
     fn model_reads_the_chain_in_order_with_limits() {
         let m = ArmModel::from_urdf("two", TWO_LINK, "tip", &[(5.0, 50.0), (6.0, 60.0)]).unwrap();
@@ -261,6 +263,7 @@ mod tests {
         assert!(e.to_string().contains("joint 2 (j2)"), "{e}");
     }
 
+    #[cfg(feature = "urdf")]
     #[test]
     fn broken_urdf_and_wrong_limit_count_are_config_errors() {
         let e = ArmModel::from_urdf("x", "<robot", "tip", &[]).unwrap_err();

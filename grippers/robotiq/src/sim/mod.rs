@@ -18,7 +18,7 @@ mod urcap;
 
 use std::sync::{Arc, Mutex, MutexGuard};
 
-use fastumi_sdk::{Clock, Timestamp};
+use fastumi_core::{Clock, Timestamp};
 use serde::{Deserialize, Serialize};
 
 use crate::registers::{
@@ -46,7 +46,7 @@ pub async fn serve_tcp(
     listener: tokio::net::TcpListener,
     sim: RobotiqSim,
     stop: impl std::future::Future<Output = ()> + Send + Sync + 'static,
-) -> fastumi_sdk::Result<()> {
+) -> fastumi_core::Result<()> {
     let addr = listener
         .local_addr()
         .map(|a| a.to_string())
@@ -55,13 +55,13 @@ pub async fn serve_tcp(
         Transport::RtuTcp => serve_rtu_tcp(listener, sim, stop).await,
         Transport::Urcap => serve_urcap(listener, sim, stop).await,
         Transport::RtuSerial | Transport::Tunnel => {
-            return Err(fastumi_sdk::Error::Unsupported {
+            return Err(fastumi_core::Error::Unsupported {
                 what: format!("serving {} on a TCP listener", transport.name()),
                 by: "the robotiq simulator (rtu-serial: PtyServer; tunnel: attach RobotiqModbusService to the carrier's simulator)".into(),
             });
         }
     };
-    served.map_err(|e| fastumi_sdk::Error::Connection {
+    served.map_err(|e| fastumi_core::Error::Connection {
         device: format!("robotiq simulator on {addr}"),
         reason: e.to_string(),
     })
@@ -373,7 +373,7 @@ impl RobotiqSim {
 mod tests {
     use std::time::Duration;
 
-    use fastumi_sdk::SimClock;
+    use fastumi_core::SimClock;
 
     use super::*;
 

@@ -107,7 +107,7 @@ impl Service for RobotiqModbusService {
 /// `XArmSimulator::attach_tool_slave`): requests and replies are bare RTU frames (slave id,
 /// function, data; the carrier handles the CRC), at 115 200 baud. `set_silent` makes it
 /// answer nothing; a reply delay does not apply here (the carrier's reply is synchronous).
-impl fastumi_sdk::device::RtuSlave for RobotiqModbusService {
+impl fastumi_core::device::RtuSlave for RobotiqModbusService {
     fn slave_id(&self) -> u8 {
         self.slave_id
     }
@@ -277,14 +277,14 @@ impl Drop for PtyServer {
 mod tests {
     use std::sync::Arc;
 
-    use fastumi_sdk::device::RtuSlave;
+    use fastumi_core::device::RtuSlave;
     use fastumi_sdk::sim::SimRng;
 
     use super::*;
     use crate::sim::RobotiqSimSettings;
 
     fn service() -> RobotiqModbusService {
-        let clock: Arc<dyn fastumi_sdk::Clock> = Arc::new(fastumi_sdk::MonotonicClock::new());
+        let clock: Arc<dyn fastumi_core::Clock> = Arc::new(fastumi_core::MonotonicClock::new());
         RobotiqModbusService::new(RobotiqSim::new(RobotiqSimSettings::fast(), clock))
     }
 
