@@ -32,6 +32,7 @@
 //!   partial file (the spool stays) and makes the next [`Recorder::record_episode`]
 //!   refuse; earlier files are never touched.
 
+mod extra;
 mod operator;
 mod session;
 pub mod spool;
@@ -45,6 +46,7 @@ use bytes::Bytes;
 use serde::{Deserialize, Serialize};
 use tokio::sync::{mpsc, watch};
 
+pub use extra::PREFIX as TRACKER_EXTRA_PREFIX;
 pub use operator::spawn_cycle_operator;
 pub use session::{SessionEvent, SessionPlan, SessionReport, run_session};
 pub use spool::SpoolCodec;
@@ -247,6 +249,10 @@ pub struct SyncStats {
     pub poses_dropped: u64,
     /// Non-finite poses refused.
     pub poses_invalid: u64,
+    /// Poses the tracker itself says it lost (gaps in its frame numbers, reported as
+    /// `PoseSample::DROPPED_BEFORE`), before the samples of this episode.
+    #[serde(default)]
+    pub poses_lost_by_device: u64,
     /// Steps whose pose was re-filled around low-confidence samples.
     pub poses_filled: u64,
     /// Measured camera rate over the episode (Hz).
@@ -629,6 +635,7 @@ where
         let mut frame_t: Vec<f64> = Vec::new();
         let mut frame_seq: Vec<i64> = Vec::new();
         let mut poses: Vec<TimedPose> = Vec::new();
+        let mut extras = extra::ExtraRows::default();
         let mut poses_invalid = 0u64;
         let (mut frames_seen, mut poses_seen) = (0u64, 0u64);
         let mut ending_at: Option<Timestamp> = None;
@@ -722,6 +729,7 @@ where
                             continue;
                         }
                         poses.push(TimedPose { t_s: t, pose: p.value.pose, confidence: p.value.confidence });
+                        extras.push(p.value.extra);
                         let elapsed = self.clock.now().secs_since(t0);
                         if elapsed >= next_progress && elapsed > 0.1 {
                             next_progress = elapsed + 0.5;
@@ -753,6 +761,7 @@ where
                     pose: p.value.pose,
                     confidence: p.value.confidence,
                 });
+                extras.push(p.value.extra);
             } else {
                 poses_invalid += 1;
             }
@@ -792,7 +801,11 @@ where
                     .map(|e| format!("camera stalled: {e}"))
             };
         }
-        poses.sort_by(|a, b| a.t_s.total_cmp(&b.t_s));
+        // Sorted by time, the extras in the same order.
+        let mut order: Vec<usize> = (0..poses.len()).collect();
+        order.sort_by(|&a, &b| poses[a].t_s.total_cmp(&poses[b].t_s));
+        let poses: Vec<TimedPose> = order.iter().map(|&i| poses[i]).collect();
+        let extra_columns = extras.columns(&order);
 
         // Pair every retained frame; frames without usable poses around them are dropped.
         let shape = frame_shape.unwrap_or((0, 0, ChannelOrder::Bgr));
@@ -837,6 +850,7 @@ where
             poses_received: trk_st.received,
             poses_dropped: trk_st.dropped,
             poses_invalid,
+            poses_lost_by_device: extras.lost_by_device(),
             poses_filled: filled.iter().filter(|&&f| f != 0).count() as u64,
             measured_camera_hz: cam_st.received as f64 / elapsed,
             measured_tracker_hz: trk_st.received as f64 / elapsed,
@@ -867,6 +881,7 @@ where
                 poses: poses.iter().map(|p| p.pose).collect(),
                 confidence: poses.iter().map(|p| p.confidence.level()).collect(),
             }),
+            extra: extra_columns,
             ..Default::default()
         };
         let steps = ep.qpos.rows();

@@ -253,6 +253,9 @@ struct SpoolMeta {
     tracker_time_s: Vec<u64>,
     tracker_poses: Vec<[u64; 7]>,
     tracker_confidence: Vec<u8>,
+    /// `Episode::extra` (the tracker's per-sample extras), absent in earlier spools.
+    #[serde(default)]
+    extra: Vec<super::extra::SpoolColumn>,
 }
 
 fn bits(v: &[f64]) -> Vec<u64> {
@@ -298,6 +301,7 @@ pub(crate) fn write_meta(
             .map(|p| pose_to_array(p).map(f64::to_bits))
             .collect(),
         tracker_confidence: tracker.confidence,
+        extra: super::extra::to_spool(&ep.extra),
     };
     let path = meta_path(spool, index);
     let tmp = path.with_extension("json.tmp");
@@ -413,6 +417,7 @@ pub fn load(spool: &Path, index: u64) -> Result<Episode> {
             poses,
             confidence: m.tracker_confidence,
         }),
+        extra: super::extra::from_spool(m.extra),
         ..Default::default()
     };
     ep.validate()?;

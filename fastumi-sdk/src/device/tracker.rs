@@ -61,6 +61,16 @@ pub struct PoseSample {
     pub extra: Vec<(&'static str, f64)>,
 }
 
+impl PoseSample {
+    /// The [`extra`](Self::extra) name for the samples a device lost just before this one
+    /// (a gap in its frame numbers); the recorder sums it into the episode's
+    /// `poses_lost_by_device`.
+    pub const DROPPED_BEFORE: &'static str = "dropped_before";
+    /// The [`extra`](Self::extra) name for relocalizations the device reported since the
+    /// previous sample; the quality checks flag them.
+    pub const RELOCALIZED: &'static str = "relocalized";
+}
+
 /// A device that streams its own pose.
 ///
 /// # Implementing this trait

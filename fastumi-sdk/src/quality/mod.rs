@@ -61,6 +61,9 @@ pub struct QualityConfig {
     pub max_drift_mm: f64,
     /// Loop-closure rotation residual above this is flagged as drift (deg).
     pub max_drift_deg: f64,
+    /// Fail an episode in which the tracker relocalized (its map snapped to a known place;
+    /// with pose jumping on, the path jumps there). Off: relocalizations are flagged only.
+    pub fail_on_relocalization: bool,
 }
 
 impl Default for QualityConfig {
@@ -77,6 +80,7 @@ impl Default for QualityConfig {
             reference_radius_m: 0.05,
             max_drift_mm: 10.0,
             max_drift_deg: 3.0,
+            fail_on_relocalization: false,
         }
     }
 }
@@ -172,7 +176,7 @@ pub async fn reinitialize<P: PoseTracker + ?Sized, C: Clock + ?Sized>(
 /// A stretch of steps where a threshold was exceeded.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Flag {
-    /// `speed`, `acceleration`, `rotation` or `filled`.
+    /// `speed`, `acceleration`, `rotation`, `filled` or `relocalization`.
     pub kind: String,
     /// First flagged step's time (s since episode start).
     pub start_s: f64,
@@ -214,8 +218,12 @@ pub struct QualityReport {
     pub filled_steps: usize,
     /// Share of raw tracker samples with High confidence (when the stream is stored).
     pub high_fraction: Option<f64>,
-    /// Abrupt transitions and re-filled stretches.
+    /// Abrupt transitions, re-filled stretches and relocalizations.
     pub flags: Vec<Flag>,
+    /// Relocalizations the tracker reported during the episode (from the
+    /// `tracker_relocalized` extra column; 0 for trackers that report none).
+    #[serde(default)]
+    pub relocalizations: usize,
     /// The loop-closure check.
     pub drift: Option<DriftCheck>,
     /// True when the episode passes.
@@ -304,6 +312,9 @@ pub fn assess(ep: &Episode, config: &QualityConfig) -> Result<QualityReport> {
     let filled: Vec<f64> = ep.pose_filled.iter().map(|&f| f64::from(f)).collect();
     flags.extend(stretches("filled", &times, &filled, 0.5));
     let filled_steps = ep.pose_filled.iter().filter(|&&f| f != 0).count();
+    let relocalization_flags = relocalizations(ep);
+    let relocalizations = relocalization_flags.len();
+    flags.extend(relocalization_flags);
 
     let reference = match config.drift_reference {
         DriftReference::Origin => Some(Pose::identity()),
@@ -362,7 +373,15 @@ pub fn assess(ep: &Episode, config: &QualityConfig) -> Result<QualityReport> {
             config.max_filled_fraction * 100.0
         ));
     }
-    for f in flags.iter().filter(|f| f.kind != "filled") {
+    if relocalizations > 0 && config.fail_on_relocalization {
+        failures.push(format!(
+            "the tracker relocalized {relocalizations} time(s) (fail_on_relocalization)"
+        ));
+    }
+    for f in flags
+        .iter()
+        .filter(|f| f.kind != "filled" && f.kind != "relocalization")
+    {
         failures.push(format!(
             "abrupt {} {:.2}..{:.2} s: peak {:.3} > {}",
             f.kind, f.start_s, f.end_s, f.peak, f.limit
@@ -385,10 +404,37 @@ pub fn assess(ep: &Episode, config: &QualityConfig) -> Result<QualityReport> {
         filled_steps,
         high_fraction,
         flags,
+        relocalizations,
         drift,
         passed: failures.is_empty(),
         failures,
     })
+}
+
+/// One flag per tracker sample that reported a relocalization (the recorder's
+/// `fastumi/extra/tracker_relocalized`, aligned with the tracker stream's times).
+fn relocalizations(ep: &Episode) -> Vec<Flag> {
+    let name = format!(
+        "{}{}",
+        crate::collect::TRACKER_EXTRA_PREFIX,
+        crate::device::PoseSample::RELOCALIZED
+    );
+    let (Some(crate::episode::Column::F64 { data, .. }), Some(stream)) =
+        (ep.extra.get(&name), ep.tracker.as_ref())
+    else {
+        return Vec::new();
+    };
+    data.iter()
+        .zip(&stream.time_s)
+        .filter(|(v, _)| **v > 0.0)
+        .map(|(&v, &t)| Flag {
+            kind: "relocalization".into(),
+            start_s: t,
+            end_s: t,
+            peak: v,
+            limit: 0.0,
+        })
+        .collect()
 }
 
 /// `[x, y, z, qx, qy, qz, qw]` of the reference a config names, for reports.

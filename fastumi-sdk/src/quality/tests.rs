@@ -110,3 +110,49 @@ fn plot_writes_a_png() {
     assert!(!black_in(4, 8), "ink above the title");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn relocalizations_reported_by_the_tracker_are_flagged_and_can_fail_the_episode() {
+    let poses = out_and_back(60, 0.0);
+    let mut ep = episode(&poses);
+    let times: Vec<f64> = (0..120).map(|i| i as f64 / 40.0).collect();
+    ep.tracker = Some(crate::episode::TrackerStream {
+        poses: (0..120).map(|i| poses[i / 2]).collect(),
+        confidence: vec![3; 120],
+        time_s: times,
+    });
+    let mut flags = vec![0.0; 120];
+    flags[41] = 1.0;
+    ep.extra.insert(
+        "tracker_relocalized".into(),
+        crate::episode::Column::F64 {
+            shape: vec![120],
+            data: flags,
+        },
+    );
+    let r = assess(&ep, &QualityConfig::default()).unwrap();
+    assert_eq!(r.relocalizations, 1);
+    let f: Vec<_> = r
+        .flags
+        .iter()
+        .filter(|f| f.kind == "relocalization")
+        .collect();
+    assert_eq!(f.len(), 1);
+    assert_eq!(f[0].start_s, 41.0 / 40.0);
+    assert!(
+        r.passed,
+        "flagged, not failed, by default: {:?}",
+        r.failures
+    );
+    let strict = QualityConfig {
+        fail_on_relocalization: true,
+        ..Default::default()
+    };
+    let r = assess(&ep, &strict).unwrap();
+    assert!(!r.passed);
+    assert!(
+        r.failures[0].contains("relocalized 1 time"),
+        "{:?}",
+        r.failures
+    );
+}
