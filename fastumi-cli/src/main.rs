@@ -35,7 +35,7 @@ enum Command {
     Ik(cmd::ik::Args),
     /// Forward kinematics of every joint vector of a CSV.
     Fk(cmd::fk::Args),
-    /// Benchmarks (`fastumi bench ik`, `fastumi bench xarm`).
+    /// Benchmarks (`fastumi bench ik`, `fastumi bench xarm`, `fastumi bench ur`, `fastumi bench t265`).
     Bench(cmd::bench::Args),
     /// Convert episodes to TCP, relative TCP or joint trajectories for training.
     Convert(cmd::convert::Args),

@@ -26,6 +26,12 @@ pub fn backends() -> Vec<Backend> {
             description: "simulated T265-like tracker, 200 Hz, noise, drift, confidence drops",
         },
         Backend {
+            family: "tracker",
+            name: "t265",
+            crate_name: "fastumi-realsense",
+            description: "Intel RealSense T265 through librealsense 2.53.1 (loaded at run time), live or from a .bag (settings.bag)",
+        },
+        Backend {
             family: "camera",
             name: "sim",
             crate_name: "fastumi-sdk",

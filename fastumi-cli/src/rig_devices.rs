@@ -42,10 +42,17 @@ pub fn open_recording_devices<K: Clock + Clone + 'static>(
 fn open_tracker<K: Clock + Clone + 'static>(
     section: &DeviceSection,
     sim: SimTracker<K>,
-    _clock: &K,
+    clock: &K,
 ) -> Result<BoxedTracker, String> {
     match section.backend.as_str() {
         SIM => Ok(Box::new(sim)),
+        "t265" => {
+            let cfg: fastumi_realsense::T265Config =
+                section.settings_as("tracker").map_err(|e| e.to_string())?;
+            let t = fastumi_realsense::T265Tracker::open(cfg, clock.clone())
+                .map_err(|e| e.to_string())?;
+            Ok(Box::new(t))
+        }
         other => Err(unknown("tracker", other)),
     }
 }

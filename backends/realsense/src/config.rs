@@ -46,6 +46,11 @@ pub struct T265Config {
     pub queue_capacity: usize,
     /// How long `next_sample` waits for a pose before reporting a timeout (s).
     pub timeout_s: f64,
+    /// Recordings: deliver each pose no earlier than its stamp (device time from the first
+    /// pose, on the rig clock), so a recording replays at its own rate beside live or
+    /// simulated devices. Off: as fast as librealsense reads the file (offline work,
+    /// benchmarks); the stamps are the same.
+    pub pace_playback: bool,
 }
 
 impl Default for T265Config {
@@ -61,6 +66,7 @@ impl Default for T265Config {
             map_preservation: false,
             queue_capacity: 4096,
             timeout_s: 1.0,
+            pace_playback: true,
         }
     }
 }

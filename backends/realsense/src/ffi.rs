@@ -1110,8 +1110,12 @@ fn c_path(path: &Path) -> Result<CString, RealsenseError> {
 
 /// The library's own read rate: plays `path` not in real time through
 /// `rs2_pipeline_try_wait_for_frames` (the pipeline's polling API, no callback, no decoding
-/// beyond counting) and returns the number of pose frames. The benchmark's baseline.
-pub fn count_bag_frames(lib: &Library, path: &Path) -> Result<u64, RealsenseError> {
+/// beyond counting) and returns the number of pose frames and the time from the start of
+/// streaming to the end of the file. The benchmark's baseline.
+pub fn count_bag_frames(
+    lib: &Library,
+    path: &Path,
+) -> Result<(u64, std::time::Duration), RealsenseError> {
     let session = Session::resolve(
         lib,
         &Source::Bag {
@@ -1123,6 +1127,7 @@ pub fn count_bag_frames(lib: &Library, path: &Path) -> Result<u64, RealsenseErro
     // SAFETY: live pipeline and config of `session`; every frame received is released; the
     // started profile is deleted and the pipeline stopped before `session` drops.
     unsafe {
+        let t0 = std::time::Instant::now();
         let started = Profile {
             api: api.clone(),
             ptr: api.check("starting the pipeline", |e| {
@@ -1155,11 +1160,12 @@ pub fn count_bag_frames(lib: &Library, path: &Path) -> Result<u64, RealsenseErro
             };
             (api.release_frame)(fs);
         }
+        let elapsed = t0.elapsed();
         api.call("stopping the pipeline", |e| {
             (api.pipeline_stop)(session.pipeline.ptr, e)
         })?;
         drop(started);
-        Ok(count)
+        Ok((count, elapsed))
     }
 }
 

@@ -474,6 +474,7 @@ impl<K: Clock + Clone + 'static> PoseTracker for T265Tracker<K> {
             self.pending = Some(s);
         }
         if self.playback
+            && self.config.pace_playback
             && let Some(due) = self.pending.as_ref().map(|p| p.host)
         {
             self.clock.sleep_until(due).await;

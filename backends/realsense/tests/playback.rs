@@ -42,7 +42,7 @@ async fn a_recording_plays_back_exactly_with_its_gaps_as_drops() {
         p.pose.tracker_confidence = 1;
     }
     let bag = write_bag(&lib, &dir.join("exact.bag"), 200, &poses, &[]).unwrap();
-    assert_eq!(count_bag_frames(&lib, &bag).unwrap(), poses.len() as u64);
+    assert_eq!(count_bag_frames(&lib, &bag).unwrap().0, poses.len() as u64);
 
     let clock = SimClock::manual();
     let mut t = T265Tracker::with_library(bag_config(&bag), lib.clone(), clock.clone()).unwrap();

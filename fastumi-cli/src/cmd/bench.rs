@@ -1,5 +1,6 @@
 //! `fastumi bench ik`: the IK benchmark (continuous trajectories and cold starts);
-//! `fastumi bench xarm` and `fastumi bench ur` (in `bench_xarm.rs`, `bench_ur.rs`).
+//! `fastumi bench xarm`, `fastumi bench ur` and `fastumi bench t265` (in `bench_xarm.rs`,
+//! `bench_ur.rs`, `bench_t265.rs`).
 
 use std::process::ExitCode;
 
@@ -23,6 +24,8 @@ enum What {
     Xarm(super::bench_xarm::Args),
     /// The UR client against the UR simulator on loopback.
     Ur(super::bench_ur::Args),
+    /// The T265 backend on librealsense: bag decode throughput and poses lost at 200 Hz.
+    T265(super::bench_t265::Args),
 }
 
 #[derive(Debug, clap::Args)]
@@ -53,6 +56,7 @@ pub fn run(args: Args) -> CmdResult {
         What::Ik(a) => run_ik(a),
         What::Xarm(a) => super::bench_xarm::run(a),
         What::Ur(a) => super::bench_ur::run(a),
+        What::T265(a) => super::bench_t265::run(a),
     }
 }
 

@@ -2,6 +2,7 @@
 
 pub mod bench;
 pub mod bench_arm;
+pub mod bench_t265;
 pub mod bench_ur;
 pub mod bench_xarm;
 pub mod calibrate_width;
