@@ -358,4 +358,111 @@ mod tests {
         assert_eq!(raw.translation.x, 0.5);
         assert_eq!((raw.tracker_confidence, raw.mapper_confidence), (3, 1));
     }
+
+    /// xorshift64*: a fixed, dependency-free sequence for the fuzz cases.
+    struct Rng(u64);
+    impl Rng {
+        fn next(&mut self) -> u64 {
+            self.0 ^= self.0 >> 12;
+            self.0 ^= self.0 << 25;
+            self.0 ^= self.0 >> 27;
+            self.0.wrapping_mul(0x2545_F491_4F6C_DD1D)
+        }
+    }
+
+    /// Either a sample whose every number is finite, with a unit quaternion and levels
+    /// 0..=3, or an error naming the frame; never a panic.
+    fn check(bytes: &[u8; 84], number: u64) -> bool {
+        let raw = raw_pose_from_bytes(bytes);
+        match decode(&PoseFrame {
+            number,
+            timestamp_ms: 5.0,
+            domain: 2,
+            pose: raw,
+        }) {
+            Ok(s) => {
+                assert!((s.pose.rotation.norm() - 1.0).abs() < 1e-9);
+                assert!(s.pose.translation.vector.iter().all(|v| v.is_finite()));
+                assert!(s.extra.iter().all(|(_, v)| v.is_finite()));
+                assert!(raw.tracker_confidence <= 3 && raw.mapper_confidence <= 3);
+                true
+            }
+            Err(e) => {
+                assert!(
+                    e.to_string().contains(&format!("pose frame {number}")),
+                    "{e}"
+                );
+                false
+            }
+        }
+    }
+
+    #[test]
+    fn random_and_mutated_pose_bytes_never_panic() {
+        let mut rng = Rng(0x9E37_79B9_7F4A_7C15);
+        let (mut accepted, mut refused) = (0, 0);
+        // Random bytes: almost never a pose.
+        for i in 0..5000u64 {
+            let mut b = [0u8; 84];
+            b.iter_mut().for_each(|x| *x = rng.next() as u8);
+            if check(&b, i) {
+                accepted += 1
+            } else {
+                refused += 1
+            }
+        }
+        // Mutations of a valid pose: a few bytes, bits or whole words replaced.
+        let mut valid = [0u8; 84];
+        valid[48..52].copy_from_slice(&1.0f32.to_le_bytes());
+        valid[76..80].copy_from_slice(&3u32.to_le_bytes());
+        assert!(check(&valid, 0));
+        for i in 0..20000u64 {
+            let mut b = valid;
+            for _ in 0..=(rng.next() % 4) {
+                let at = (rng.next() % 84) as usize;
+                match rng.next() % 3 {
+                    0 => b[at] ^= 1 << (rng.next() % 8),
+                    1 => b[at] = rng.next() as u8,
+                    _ => {
+                        let w = at / 4 * 4;
+                        let special = [
+                            f32::NAN,
+                            f32::INFINITY,
+                            -0.0,
+                            f32::MAX,
+                            f32::MIN_POSITIVE,
+                            1e-30,
+                        ];
+                        let v = special[(rng.next() % special.len() as u64) as usize];
+                        b[w..w + 4].copy_from_slice(&v.to_le_bytes());
+                    }
+                }
+            }
+            if check(&b, i) {
+                accepted += 1
+            } else {
+                refused += 1
+            }
+        }
+        assert!(
+            accepted > 1000 && refused > 1000,
+            "both outcomes exercised: {accepted} / {refused}"
+        );
+    }
+
+    #[test]
+    fn random_frame_numbers_never_overflow_the_drop_count() {
+        let mut rng = Rng(42);
+        let mut g = FrameGaps::default();
+        for _ in 0..20000 {
+            let n = match rng.next() % 4 {
+                0 => rng.next(),
+                1 => u64::MAX - rng.next() % 3,
+                _ => rng.next() % 1000,
+            };
+            let gap = g.observe(n);
+            assert!(gap < u64::MAX);
+        }
+        assert!(g.lost() > 0);
+    }
 }

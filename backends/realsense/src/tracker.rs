@@ -506,3 +506,80 @@ fn block_in_place_or_run<R>(f: impl FnOnce() -> R) -> R {
         _ => f(),
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::ffi::RawPose;
+
+    fn pose(number: u64) -> Item {
+        Item::Pose(
+            PoseFrame {
+                number,
+                timestamp_ms: number as f64 * 5.0,
+                domain: 2,
+                pose: RawPose::default(),
+            },
+            Timestamp::ZERO,
+        )
+    }
+
+    fn number(item: Option<Item>) -> Option<u64> {
+        match item {
+            Some(Item::Pose(p, _)) => Some(p.number),
+            _ => None,
+        }
+    }
+
+    #[test]
+    fn a_live_queue_drops_the_oldest_and_the_gap_shows_it() {
+        let q = Shared::new(3, false);
+        for n in 1..=5 {
+            q.push(pose(n));
+        }
+        let mut gaps = FrameGaps::default();
+        let got: Vec<u64> = std::iter::from_fn(|| number(q.pop())).collect();
+        assert_eq!(got, [3, 4, 5]);
+        gaps.observe(1);
+        let lost: u64 = got.iter().map(|&n| gaps.observe(n)).sum();
+        assert_eq!(lost, 1, "frame 2 was dropped for frame 5");
+    }
+
+    #[tokio::test]
+    async fn a_recording_queue_waits_for_space_and_lets_go_on_close() {
+        let q = Shared::new(2, true);
+        q.push(pose(1));
+        q.push(pose(2));
+        let producer = {
+            let q = q.clone();
+            std::thread::spawn(move || (3..=6).for_each(|n| q.push(pose(n))))
+        };
+        // The producer waits for room instead of dropping: every pose arrives, in order.
+        let mut got = Vec::new();
+        while got.len() < 6 {
+            let n = fastumi_sdk::testing::eventually(
+                "the next pose",
+                Duration::from_secs(10),
+                || async { number(q.pop()) },
+            )
+            .await
+            .unwrap_or_else(|e| panic!("{e}"));
+            got.push(n);
+        }
+        assert_eq!(got, [1, 2, 3, 4, 5, 6]);
+        producer.join().unwrap_or_else(|_| panic!("producer"));
+        // Closing releases a waiting producer and refuses new poses.
+        q.push(pose(7));
+        q.push(pose(8));
+        let blocked = {
+            let q = q.clone();
+            std::thread::spawn(move || q.push(pose(9)))
+        };
+        q.close();
+        blocked
+            .join()
+            .unwrap_or_else(|_| panic!("blocked producer"));
+        q.push(pose(10));
+        assert_eq!(q.lock().items.len(), 2);
+    }
+}

@@ -159,3 +159,95 @@ async fn reset_restarts_the_recording_and_relocalizations_are_counted() {
     t.stop().await.unwrap();
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn truncated_and_foreign_files_and_a_missing_device_are_clear_errors() {
+    let Some(lib) = common::library() else { return };
+    let dir = common::temp_dir("faults");
+    let poses = demo_stream(&ScenarioConfig::default(), 200.0, 1.0);
+    let good = write_bag(&lib, &dir.join("good.bag"), 200, &poses, &[]).unwrap();
+    let bytes = std::fs::read(&good).unwrap();
+    let open = |path: &std::path::Path| {
+        T265Tracker::with_library(bag_config(path), lib.clone(), MonotonicClock::new())
+    };
+    // Cut at several places: the header, the middle of the chunks, just before the index.
+    for cut in [10, 300, bytes.len() / 2, bytes.len() - 200] {
+        let p = dir.join(format!("cut-{cut}.bag"));
+        std::fs::write(&p, &bytes[..cut]).unwrap();
+        match open(&p) {
+            Err(e) => {
+                assert!(e.to_string().contains(&format!("cut-{cut}.bag")), "{e}");
+                assert!(
+                    matches!(e.kind(), ErrorKind::InvalidData | ErrorKind::Protocol),
+                    "{e}"
+                );
+            }
+            // A cut that librealsense can still index plays what it can, then ends cleanly.
+            Ok(mut t) => {
+                t.start().await.unwrap();
+                let mut n = 0;
+                let end = loop {
+                    match t.next_sample().await {
+                        Ok(_) => n += 1,
+                        Err(e) => break e,
+                    }
+                };
+                assert!(n <= poses.len());
+                assert!(
+                    matches!(end.kind(), ErrorKind::Connection | ErrorKind::Timeout),
+                    "cut at {cut}: {end}"
+                );
+            }
+        }
+    }
+    let foreign = dir.join("foreign.bag");
+    std::fs::write(&foreign, b"\x89HDF\r\n\x1a\nan episode, not a recording").unwrap();
+    let e = open(&foreign).unwrap_err();
+    assert_eq!(e.kind(), ErrorKind::InvalidData, "{e}");
+    assert!(
+        e.to_string().contains("foreign.bag") && e.to_string().contains("cannot be played"),
+        "{e}"
+    );
+    let e = open(&dir.join("absent.bag")).unwrap_err();
+    assert_eq!(e.kind(), ErrorKind::Config, "{e}");
+    assert!(e.to_string().contains("absent.bag"), "{e}");
+    // No T265 on this machine: the live path says so and what to check.
+    let e = T265Tracker::with_library(T265Config::default(), lib.clone(), MonotonicClock::new())
+        .unwrap_err();
+    assert_eq!(e.kind(), ErrorKind::Connection, "{e}");
+    assert!(e.to_string().contains("no RealSense device"), "{e}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn the_example_rig_file_parses_into_the_settings() {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../examples/rigs/t265-gopro.toml");
+    let rig = fastumi_sdk::RigConfig::load(&path).unwrap();
+    assert_eq!(rig.tracker.backend, "t265");
+    let cfg: T265Config = rig.tracker.settings_as("tracker").unwrap();
+    cfg.validate().unwrap();
+    assert!(!cfg.pose_jumping, "continuous pose by default");
+    assert_eq!(
+        cfg,
+        T265Config::default(),
+        "the example spells out the defaults"
+    );
+    let bad = fastumi_sdk::RigConfig::from_toml_str(
+        "[tracker]\nbackend = \"t265\"\n[tracker.settings]\npose_jumpin = true\n",
+        "t.toml",
+    )
+    .unwrap();
+    let e = bad
+        .tracker
+        .settings_as::<T265Config>("tracker")
+        .unwrap_err();
+    assert!(e.to_string().contains("pose_jumpin"), "{e}");
+    let e = T265Config {
+        mapping: false,
+        ..Default::default()
+    }
+    .validate()
+    .unwrap_err();
+    assert!(e.to_string().contains("relocalization"), "{e}");
+}
