@@ -128,7 +128,8 @@ impl Shared {
 
 /// A running stream and its queue.
 struct Running {
-    streaming: Streaming,
+    /// Always `Some` until the stream is stopped (taken out to stop it by value).
+    streaming: Option<Streaming>,
     shared: Arc<Shared>,
     /// Rig time of the first pose's stamp, and that pose's device time (ms): recordings only.
     anchor: Option<(Timestamp, f64)>,
@@ -136,7 +137,15 @@ struct Running {
     delivered: u64,
 }
 
-/// A Intel RealSense T265, live or from a `.bag` recording.
+impl Drop for Running {
+    /// A recording's callback may be waiting for room in the queue; stopping the sensor
+    /// waits for the callback, so let it go first.
+    fn drop(&mut self) {
+        self.shared.close();
+    }
+}
+
+/// An Intel RealSense T265, live or from a `.bag` recording.
 pub struct T265Tracker<K> {
     config: T265Config,
     library: Library,
@@ -287,7 +296,7 @@ impl<K: Clock + Clone + 'static> T265Tracker<K> {
         });
         let streaming = session.start(on_frame, Some(on_notification))?;
         self.running = Some(Running {
-            streaming,
+            streaming: Some(streaming),
             shared,
             anchor: None,
             last_stamp: Timestamp::ZERO,
@@ -320,9 +329,11 @@ impl<K: Clock + Clone + 'static> T265Tracker<K> {
 
     fn stop_stream(&mut self) -> Result<()> {
         self.pending = None;
-        if let Some(r) = self.running.take() {
+        if let Some(mut r) = self.running.take() {
             r.shared.close();
-            r.streaming.stop()?;
+            if let Some(streaming) = r.streaming.take() {
+                streaming.stop()?;
+            }
         }
         Ok(())
     }
@@ -382,7 +393,10 @@ impl<K: Clock + Clone + 'static> T265Tracker<K> {
             }
             if playback
                 && (run.delivered > 0 || !shared.is_empty())
-                && run.streaming.playback_finished()? == Some(true)
+                && match run.streaming.as_mut() {
+                    Some(st) => st.playback_finished()? == Some(true),
+                    None => true,
+                }
                 && shared.is_empty()
             {
                 return Err(RealsenseError::EndOfRecording {

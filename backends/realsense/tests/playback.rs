@@ -251,3 +251,30 @@ fn the_example_rig_file_parses_into_the_settings() {
     .unwrap_err();
     assert!(e.to_string().contains("relocalization"), "{e}");
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn dropping_a_tracker_whose_playback_waits_for_room_does_not_hang() {
+    let Some(lib) = common::library() else { return };
+    let dir = common::temp_dir("drop");
+    let poses = demo_stream(&ScenarioConfig::default(), 200.0, 2.0);
+    let bag = write_bag(&lib, &dir.join("drop.bag"), 200, &poses, &[]).unwrap();
+    // A queue of 8: librealsense's thread soon waits for the reader, which then goes away.
+    let cfg = T265Config {
+        queue_capacity: 8,
+        ..bag_config(&bag)
+    };
+    let mut t = T265Tracker::with_library(cfg.clone(), lib.clone(), MonotonicClock::new()).unwrap();
+    t.start().await.unwrap();
+    t.next_sample().await.unwrap();
+    drop(t);
+    // And an explicit stop in the same state, then a fresh start plays from the beginning.
+    let mut t = T265Tracker::with_library(cfg, lib, MonotonicClock::new()).unwrap();
+    t.start().await.unwrap();
+    t.next_sample().await.unwrap();
+    t.stop().await.unwrap();
+    t.start().await.unwrap();
+    let s = t.next_sample().await.unwrap();
+    assert_eq!(extra(&s.value, "frame_number"), 1.0);
+    t.stop().await.unwrap();
+    let _ = std::fs::remove_dir_all(&dir);
+}
