@@ -22,6 +22,7 @@ use crate::error::RealsenseError;
 pub struct T265Config {
     /// The librealsense to load (a path, or a soname the loader searches for). When
     /// unset: the `FASTUMI_LIBREALSENSE` environment variable, then the usual sonames.
+    /// Relative paths (here and in `bag`) are relative to the command's working directory.
     pub library: Option<PathBuf>,
     /// Play this `.bag` recording instead of opening a device (not in real time, so no
     /// pose is dropped; delivery is paced by the poses' own timestamps).

@@ -28,6 +28,13 @@ use crate::error::RealsenseError;
 /// T265. librealsense accepts it from any 2.x runtime whose minor version is at least 53.
 pub const API_VERSION: i32 = 25301;
 
+/// Whether a runtime reporting `version` accepts [`API_VERSION`]: `rs2_create_context` refuses
+/// a different major version or an application minor newer than the runtime's (the patch is
+/// ignored), so 2.53.x and any later 2.x serve this crate.
+pub fn accepts_api_version(version: i32) -> bool {
+    version / 10000 == API_VERSION / 10000 && version / 100 >= API_VERSION / 100
+}
+
 /// An opaque librealsense object; only pointers to it exist.
 #[repr(C)]
 struct Opaque {
@@ -390,7 +397,7 @@ impl Library {
         let version = api.call("reading the API version", |e| unsafe {
             (api.get_api_version)(e)
         })?;
-        if version / 10000 != API_VERSION / 10000 || version < API_VERSION {
+        if !accepts_api_version(version) {
             return Err(RealsenseError::ApiVersion {
                 library: path.display().to_string(),
                 found: version,
@@ -1410,5 +1417,20 @@ impl Drop for BagWriter {
         }
         self.recorder = None;
         let _ = &self.device;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn api_versions_2_53_and_later_2_x_are_accepted() {
+        for ok in [25301, 25300, 25302, 25605, 25901] {
+            assert!(accepts_api_version(ok), "{ok}");
+        }
+        for refused in [25201, 24900, 35301, 0, -1] {
+            assert!(!accepts_api_version(refused), "{refused}");
+        }
     }
 }
