@@ -79,8 +79,11 @@ fn a_t265_recording_records_episodes_that_pass_check() {
         ..Default::default()
     };
     let mut poses = demo_stream(&scenario, 200.0, 9.5);
-    // Gaps inside the episode (device time 6.9 s and 7.3 s): 1 + 3 poses never recorded.
-    let gap = |n: i32| n == 1381 || (1461..=1463).contains(&n);
+    // Gaps inside the episode (device time 6.5 s and 6.8 s): 1 + 3 poses never recorded.
+    // The recording's time 0 is the rig clock's time at its first pose, a moment after the
+    // clock starts (loading the library, resolving the file): up to about a second late,
+    // the episode (rig time 6.1..8.1 s) still spans both gaps.
+    let gap = |n: i32| n == 1301 || (1361..=1363).contains(&n);
     poses.retain(|p| !gap(p.frame_number));
     let bag = write_bag(&lib, &dir.join("demo.bag"), 200, &poses, &[]).unwrap();
     let rig = dir.join("rig.toml");
