@@ -47,6 +47,12 @@ pub fn load(configured: Option<&Path>) -> Result<Library, RealsenseError> {
         match Library::open(&c) {
             Ok(lib) => return Ok(lib),
             Err(e @ RealsenseError::ApiVersion { .. }) => return Err(e),
+            Err(RealsenseError::Load { detail, .. }) => {
+                // dlopen's message starts with the file name again.
+                let prefix = format!("{}: ", c.display());
+                let why = detail.strip_prefix(&prefix).unwrap_or(&detail);
+                tried.push(format!("{} ({origin}): {why}", c.display()));
+            }
             Err(e) => tried.push(format!("{} ({origin}): {e}", c.display())),
         }
     }
