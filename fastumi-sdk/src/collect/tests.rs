@@ -677,3 +677,92 @@ fn the_simulated_operator_starts_each_episode_at_the_beginning_of_a_cycle() {
         );
     }
 }
+
+/// A tracker that says it lost 2 poses before every 10th sample and relocalized once.
+struct WithExtras<P> {
+    inner: P,
+    n: u64,
+}
+
+#[async_trait::async_trait]
+impl<P: PoseTracker> PoseTracker for WithExtras<P> {
+    fn info(&self) -> Result<DeviceInfo> {
+        self.inner.info()
+    }
+    fn nominal_rate_hz(&self) -> Result<f64> {
+        self.inner.nominal_rate_hz()
+    }
+    async fn start(&mut self) -> Result<()> {
+        self.inner.start().await
+    }
+    async fn stop(&mut self) -> Result<()> {
+        self.inner.stop().await
+    }
+    async fn next_sample(&mut self) -> Result<Stamped<crate::device::PoseSample>> {
+        let mut s = self.inner.next_sample().await?;
+        self.n += 1;
+        let lost = if self.n % 10 == 0 { 2.0 } else { 0.0 };
+        s.value
+            .extra
+            .push(("mapper_confidence", (self.n % 4) as f64));
+        s.value
+            .extra
+            .push((crate::device::PoseSample::DROPPED_BEFORE, lost));
+        if self.n == 100 {
+            s.value
+                .extra
+                .push((crate::device::PoseSample::RELOCALIZED, 1.0));
+        }
+        Ok(s)
+    }
+    async fn reset(&mut self) -> Result<()> {
+        self.inner.reset().await
+    }
+}
+
+#[test]
+fn tracker_extras_become_episode_columns_and_reported_gaps_count_as_lost() {
+    let dir = scratch("extras");
+    let rt = sim_runtime().unwrap();
+    rt.block_on(async {
+        let clock = SimClock::auto();
+        let rig = SimRig::new(&rig_config(true), clock.clone()).unwrap();
+        let tracker = WithExtras {
+            inner: rig.tracker,
+            n: 0,
+        };
+        let mut rec = Recorder::new(tracker, rig.camera, clock, quick_config(2.0), &*dir).unwrap();
+        rec.start().await.unwrap();
+        let s = rec
+            .record_episode(&Control::new(), &mut |_| {})
+            .await
+            .unwrap();
+        rec.finish().await.unwrap();
+        let ep = read_episode(dir.join("episode_0.hdf5")).unwrap();
+        let stream = ep.tracker.as_ref().unwrap();
+        let col = |name: &str| match ep.extra.get(name) {
+            Some(crate::episode::Column::F64 { data, .. }) => data.clone(),
+            other => panic!("{name}: {other:?}"),
+        };
+        let dropped = col("tracker_dropped_before");
+        let mapper = col("tracker_mapper_confidence");
+        let reloc = col("tracker_relocalized");
+        assert_eq!(dropped.len(), stream.len());
+        assert_eq!(mapper.len(), stream.len());
+        assert!(stream.len() > 300, "{}", stream.len());
+        // Every sample of the episode was kept, so the sum is exactly what it reported.
+        assert_eq!(s.sync.poses_received as usize, stream.len());
+        assert_eq!(
+            s.sync.poses_lost_by_device as f64,
+            dropped.iter().sum::<f64>()
+        );
+        assert!(s.sync.poses_lost_by_device >= 60, "{:?}", s.sync);
+        assert_eq!(reloc.iter().filter(|v| **v == 1.0).count(), 1);
+        assert_eq!(
+            reloc.iter().filter(|v| v.is_nan()).count(),
+            stream.len() - 1
+        );
+        assert_eq!(s.quality.relocalizations, 1);
+        assert!(s.quality.passed, "{:?}", s.quality.failures);
+    });
+}
