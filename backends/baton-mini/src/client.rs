@@ -392,7 +392,7 @@ impl<K: Clock + Clone + 'static> BatonMini<K> {
         }
     }
 
-    fn to_sample(&mut self, raw: Raw) -> Option<Stamped<PoseSample>> {
+    fn sample_of(&mut self, raw: Raw) -> Option<Stamped<PoseSample>> {
         let floats = raw
             .position
             .iter()
@@ -546,7 +546,7 @@ impl<K: Clock + Clone + 'static> PoseTracker for BatonMini<K> {
                 });
                 return Err(e.into());
             };
-            match self.to_sample(raw) {
+            match self.sample_of(raw) {
                 Some(s) => {
                     self.delivered += 1;
                     return Ok(s);

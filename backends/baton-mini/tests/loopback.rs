@@ -1,6 +1,8 @@
 //! The client against the simulator over 127.0.0.1: the normal stream and every fault the
 //! simulator can inject.
 
+#![allow(clippy::unwrap_used)] // tests fail loudly on purpose
+
 use fastumi_baton_mini::sim::{MiniFault, MiniSimConfig, MiniSimulator};
 use fastumi_baton_mini::{BatonMini, MiniConfig, PoseSource};
 use fastumi_sdk::testing::{EVENTUALLY, Patience};

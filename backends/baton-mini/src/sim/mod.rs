@@ -582,7 +582,7 @@ async fn stream_conn<K: Clock + Clone + 'static>(s: TcpStream, ctx: Ctx<K>) {
         {
             let mut st = lock(&ctx.state);
             let now = settle(&mut st, &ctx);
-            let stalled = !st.faults.stall_until.is_none_or(|u| now >= u);
+            let stalled = st.faults.stall_until.is_some_and(|u| now < u);
             let due = match last_status {
                 None => true,
                 Some((b, at)) => b != st.status || now.saturating_since(at) >= status_period,
