@@ -26,6 +26,12 @@ pub fn backends() -> Vec<Backend> {
             description: "simulated T265-like tracker, 200 Hz, noise, drift, confidence drops",
         },
         Backend {
+            family: "tracker",
+            name: "baton-mini",
+            crate_name: "fastumi-baton-mini",
+            description: "RoboBaton MINI: 200 Hz fast odometry (TCP 9994) or stream channel 1, HTTP/1.0 control; simulator: fastumi sim mini",
+        },
+        Backend {
             family: "camera",
             name: "sim",
             crate_name: "fastumi-sdk",

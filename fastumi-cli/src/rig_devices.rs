@@ -42,10 +42,17 @@ pub fn open_recording_devices<K: Clock + Clone + 'static>(
 fn open_tracker<K: Clock + Clone + 'static>(
     section: &DeviceSection,
     sim: SimTracker<K>,
-    _clock: &K,
+    clock: &K,
 ) -> Result<BoxedTracker, String> {
     match section.backend.as_str() {
         SIM => Ok(Box::new(sim)),
+        fastumi_baton_mini::BACKEND => {
+            let cfg: fastumi_baton_mini::MiniConfig =
+                section.settings_as("tracker").map_err(|e| e.to_string())?;
+            let mini = fastumi_baton_mini::BatonMini::new(cfg, clock.clone())
+                .map_err(|e| e.to_string())?;
+            Ok(Box::new(mini))
+        }
         other => Err(unknown("tracker", other)),
     }
 }

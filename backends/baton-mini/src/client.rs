@@ -180,6 +180,9 @@ impl<K: Clock + Clone + 'static> BatonMini<K> {
             max_angular_rate_radps: config.max_angular_rate_radps,
             max_accel_mps2: config.max_accel_mps2,
             holdoff_s: config.jump_holdoff_s,
+            min_jump_m: config.jump_min_m,
+            min_jump_rad: config.jump_min_rad,
+            min_jump_mps: config.jump_min_mps,
         });
         Ok(BatonMini {
             config,

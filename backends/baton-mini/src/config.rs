@@ -70,6 +70,13 @@ pub struct MiniConfig {
     pub max_accel_mps2: f64,
     /// How long confidence stays Low after a jump (s).
     pub jump_holdoff_s: f64,
+    /// A step counts as a jump only when it exceeds `max_speed_mps` x dt by this much (m),
+    /// so noise and timestamp jitter between close samples are not jumps.
+    pub jump_min_m: f64,
+    /// The same for rotation (rad).
+    pub jump_min_rad: f64,
+    /// The same for a change of velocity (m/s).
+    pub jump_min_mps: f64,
     /// Samples the reader may hold for `next_sample`; when full, new ones are dropped and
     /// counted.
     pub queue_capacity: usize,
@@ -100,6 +107,9 @@ impl Default for MiniConfig {
             max_angular_rate_radps: 20.0,
             max_accel_mps2: 200.0,
             jump_holdoff_s: 0.2,
+            jump_min_m: 0.02,
+            jump_min_rad: 0.05,
+            jump_min_mps: 0.5,
             queue_capacity: 512,
         }
     }
@@ -137,6 +147,9 @@ impl MiniConfig {
         for (name, v) in [
             ("first_status_timeout_s", self.first_status_timeout_s),
             ("jump_holdoff_s", self.jump_holdoff_s),
+            ("jump_min_m", self.jump_min_m),
+            ("jump_min_rad", self.jump_min_rad),
+            ("jump_min_mps", self.jump_min_mps),
         ] {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(Error::config(

@@ -16,6 +16,13 @@ pub struct HealthLimits {
     pub max_accel_mps2: f64,
     /// Low confidence after a jump for this long (s).
     pub holdoff_s: f64,
+    /// A step must exceed the speed limit by this much to be a jump (m): noise and
+    /// timestamp jitter between two 5 ms samples are not one.
+    pub min_jump_m: f64,
+    /// The same for rotation (rad).
+    pub min_jump_rad: f64,
+    /// The same for a change of velocity (m/s).
+    pub min_jump_mps: f64,
 }
 
 /// What the heuristics made of one sample.
@@ -83,13 +90,14 @@ impl Health {
             };
             let step = (pose.translation.vector - p.pose.translation.vector).norm();
             let turn = p.pose.rotation.angle_to(&pose.rotation);
-            let accel = match (velocity, p.velocity) {
-                (Some(a), Some(b)) => (a - b).norm() / dt,
+            let dv = match (velocity, p.velocity) {
+                (Some(a), Some(b)) => (a - b).norm(),
                 _ => 0.0,
             };
-            if step / dt > self.limits.max_speed_mps
-                || turn / dt > self.limits.max_angular_rate_radps
-                || accel > self.limits.max_accel_mps2
+            let l = &self.limits;
+            if step > l.max_speed_mps * dt + l.min_jump_m
+                || turn > l.max_angular_rate_radps * dt + l.min_jump_rad
+                || dv > l.max_accel_mps2 * dt + l.min_jump_mps
             {
                 v.jump = true;
                 self.low_until_s = host_s + self.limits.holdoff_s;
@@ -123,6 +131,9 @@ mod tests {
             max_angular_rate_radps: 20.0,
             max_accel_mps2: 200.0,
             holdoff_s: 0.2,
+            min_jump_m: 0.02,
+            min_jump_rad: 0.05,
+            min_jump_mps: 0.5,
         }
     }
 
@@ -139,6 +150,9 @@ mod tests {
             let v = h.judge(t, t, &at(0.5 * t), Some(Vector3::new(0.5, 0.0, 0.0)));
             assert_eq!(v, Verdict::default(), "step {i}");
         }
+        // Noise of a millimetre between samples 10 µs apart is not a jump.
+        let v = h.judge(0.04501, 0.04501, &at(0.5 * 0.045 + 0.001), None);
+        assert_eq!(v, Verdict::default());
         // 10 cm in 5 ms: 20 m/s.
         let t = 10.0 * dt;
         let v = h.judge(t, t, &at(0.1 + 0.5 * t), Some(Vector3::new(0.5, 0.0, 0.0)));

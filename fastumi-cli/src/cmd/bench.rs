@@ -23,6 +23,9 @@ enum What {
     Xarm(super::bench_xarm::Args),
     /// The UR client against the UR simulator on loopback.
     Ur(super::bench_ur::Args),
+    /// The RoboBaton MINI client: decode throughput, latency and lost poses against its
+    /// simulator on loopback.
+    Mini(super::bench_mini::Args),
 }
 
 #[derive(Debug, clap::Args)]
@@ -53,6 +56,7 @@ pub fn run(args: Args) -> CmdResult {
         What::Ik(a) => run_ik(a),
         What::Xarm(a) => super::bench_xarm::run(a),
         What::Ur(a) => super::bench_ur::run(a),
+        What::Mini(a) => super::bench_mini::run(a),
     }
 }
 

@@ -2,6 +2,7 @@
 
 pub mod bench;
 pub mod bench_arm;
+pub mod bench_mini;
 pub mod bench_ur;
 pub mod bench_xarm;
 pub mod calibrate_width;
@@ -17,6 +18,7 @@ pub mod inspect;
 pub mod record;
 pub mod replay;
 pub mod sim;
+pub mod sim_mini;
 pub mod sim_robotiq;
 pub mod sim_ur;
 pub mod sim_xarm;

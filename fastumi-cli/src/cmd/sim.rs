@@ -22,6 +22,9 @@ enum Target {
     /// A Universal Robots e-Series controller: RTDE (30004), script ports (30002/30003),
     /// Dashboard (29999).
     Ur(super::sim_ur::Args),
+    /// A RoboBaton MINI tracker: HTTP control and stream (8000), fast odometry (9994),
+    /// heartbeat (6789).
+    Mini(super::sim_mini::Args),
 }
 
 /// Runs the chosen simulator until Ctrl-C (or `--seconds` where a simulator offers it).
@@ -30,6 +33,7 @@ pub fn run(args: Args) -> CmdResult {
         Target::Xarm(a) => super::sim_xarm::run(a),
         Target::Robotiq(a) => super::sim_robotiq::run(a),
         Target::Ur(a) => super::sim_ur::run(a),
+        Target::Mini(a) => super::sim_mini::run(a),
     }
 }
 
