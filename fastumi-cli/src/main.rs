@@ -1,6 +1,7 @@
 //! The `fastumi` command. Every subcommand is a thin layer over a library call of
 //! `fastumi-sdk` (or a backend crate), so what it does, tests and integrators can do too.
 
+mod camera_control;
 mod cmd;
 mod output;
 mod registry;
@@ -53,6 +54,8 @@ enum Command {
     CalibrateWidth(cmd::calibrate_width::Args),
     /// Execute a recorded episode on the simulated arm and report tracking and limits.
     Replay(cmd::replay::Args),
+    /// Control a GoPro over USB (Open GoPro HTTP): status, settings, shutter, webcam.
+    Gopro(cmd::gopro::Args),
 }
 
 fn init_logging(verbose: u8) {
@@ -105,6 +108,7 @@ fn main() -> ExitCode {
         Command::Convert(args) => cmd::convert::run(args),
         Command::Export(args) => cmd::export::run(args),
         Command::Replay(args) => cmd::replay::run(args),
+        Command::Gopro(args) => cmd::gopro::run(args),
     };
     match result {
         Ok(code) => code,

@@ -155,6 +155,10 @@ pub fn run(args: Args) -> CmdResult {
         Some(p) => RigConfig::load(p)?,
         None => RigConfig::default(),
     };
+    // A camera section may carry camera control (`[camera.settings.gopro]`): set the camera
+    // up and keep it awake for the session; the camera backend never sees that block.
+    let (rig, camera_control) = crate::camera_control::split(rig)?;
+    let _camera_awake = crate::camera_control::prepare(camera_control.as_ref())?;
     let sim_cfg = SimRigConfig::from_rig(&rig)?;
     let interactive = args.episodes.is_none();
     if !interactive && args.duration.is_none() && args.fixed_steps.is_none() {

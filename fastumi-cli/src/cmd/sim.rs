@@ -25,6 +25,8 @@ enum Target {
     /// A RoboBaton MINI tracker: HTTP control and stream (8000), fast odometry (9994),
     /// heartbeat (6789).
     Mini(super::sim_mini::Args),
+    /// A GoPro's Open GoPro HTTP API (8080).
+    Gopro(super::sim_gopro::Args),
 }
 
 /// Runs the chosen simulator until Ctrl-C (or `--seconds` where a simulator offers it).
@@ -34,6 +36,7 @@ pub fn run(args: Args) -> CmdResult {
         Target::Robotiq(a) => super::sim_robotiq::run(a),
         Target::Ur(a) => super::sim_ur::run(a),
         Target::Mini(a) => super::sim_mini::run(a),
+        Target::Gopro(a) => super::sim_gopro::run(a),
     }
 }
 
