@@ -206,27 +206,34 @@ pub async fn stream_bench(seconds: f64) -> Result<StreamBench> {
     .await?;
     let mut mini = BatonMini::new(sim.client_config(), clock.clone())?;
     mini.start().await?;
-    let end = clock.now() + Duration::from_secs_f64(seconds.max(0.1));
-    let mut us = Vec::new();
-    let mut last_dev: Option<f64> = None;
-    let mut late_gaps = 0u64;
-    while clock.now() < end {
-        let s = mini.next_sample().await?;
-        if let Some(d) = s.device_s {
-            us.push((s.host.as_secs_f64() - d) * 1e6);
-            if last_dev.is_some_and(|p| d - p > 1.5 * 0.005) {
-                late_gaps += 1;
+    let seconds = seconds.max(0.1);
+    // The baseline runs at the same time, so both see the same load on this host.
+    let baseline_run = baseline(clock.clone(), (seconds * 200.0) as usize);
+    let client_run = async {
+        let end = clock.now() + Duration::from_secs_f64(seconds);
+        let mut us = Vec::new();
+        let mut last_dev: Option<f64> = None;
+        let mut late_gaps = 0u64;
+        while clock.now() < end {
+            let s = mini.next_sample().await?;
+            if let Some(d) = s.device_s {
+                us.push((s.host.as_secs_f64() - d) * 1e6);
+                if last_dev.is_some_and(|p| d - p > 1.5 * 0.005) {
+                    late_gaps += 1;
+                }
+                last_dev = Some(d);
             }
-            last_dev = Some(d);
         }
-    }
+        Ok::<_, fastumi_sdk::Error>((us, late_gaps))
+    };
+    let (client, baseline_tcp) = tokio::join!(client_run, baseline_run);
+    let ((us, late_gaps), baseline_tcp) = (client?, baseline_tcp?);
     // Stop the sender, let everything in flight arrive, then compare the counts.
     sim.inject(MiniFault::Stall(3600.0));
     while mini.next_sample().await.is_ok() {}
     let sent = sim.stats().odom_frames_sent;
     let st = mini.stats();
     let latency = Latency::of(us);
-    let baseline_tcp = baseline(clock, latency.n.max(100)).await?;
     mini.stop().await?;
     Ok(StreamBench {
         seconds,
