@@ -280,9 +280,28 @@ impl<K: Clock + Clone + 'static> GoPro<K> {
         }
     }
 
+    /// `/gopro/version`: the Open GoPro API version (`"2.0"` for this client).
+    pub async fn api_version(&self) -> Result<String> {
+        let v = self.get_json("/gopro/version").await?;
+        Ok(v.get("version")
+            .map(|x| {
+                x.as_str()
+                    .map(str::to_string)
+                    .unwrap_or_else(|| x.to_string())
+            })
+            .unwrap_or_default())
+    }
+
     /// Claims wired control and applies every setting the config names.
     pub async fn prepare(&self) -> Result<CameraState> {
         self.set_wired_usb_control(true).await?;
+        let v = self.api_version().await?;
+        if v != "2.0" {
+            tracing::warn!(
+                "GoPro at {} speaks Open GoPro {v:?}; this client follows 2.0",
+                self.addr
+            );
+        }
         for (s, o) in self.config.wanted()? {
             self.set_setting(s, o).await?;
         }
