@@ -32,6 +32,12 @@ pub fn backends() -> Vec<Backend> {
             description: "Intel RealSense T265 through librealsense 2.53.1 (loaded at run time), live or from a .bag (settings.bag)",
         },
         Backend {
+            family: "tracker",
+            name: "baton-mini",
+            crate_name: "fastumi-baton-mini",
+            description: "RoboBaton MINI: 200 Hz fast odometry (TCP 9994) or stream channel 1, HTTP/1.0 control; simulator: fastumi sim mini",
+        },
+        Backend {
             family: "camera",
             name: "sim",
             crate_name: "fastumi-sdk",

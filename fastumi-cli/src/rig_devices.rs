@@ -53,6 +53,13 @@ fn open_tracker<K: Clock + Clone + 'static>(
                 .map_err(|e| e.to_string())?;
             Ok(Box::new(t))
         }
+        fastumi_baton_mini::BACKEND => {
+            let cfg: fastumi_baton_mini::MiniConfig =
+                section.settings_as("tracker").map_err(|e| e.to_string())?;
+            let mini = fastumi_baton_mini::BatonMini::new(cfg, clock.clone())
+                .map_err(|e| e.to_string())?;
+            Ok(Box::new(mini))
+        }
         other => Err(unknown("tracker", other)),
     }
 }

@@ -26,6 +26,9 @@ enum What {
     Ur(super::bench_ur::Args),
     /// The T265 backend on librealsense: bag decode throughput and poses lost at 200 Hz.
     T265(super::bench_t265::Args),
+    /// The RoboBaton MINI client: decode throughput, latency and lost poses against its
+    /// simulator on loopback.
+    Mini(super::bench_mini::Args),
 }
 
 #[derive(Debug, clap::Args)]
@@ -57,6 +60,7 @@ pub fn run(args: Args) -> CmdResult {
         What::Xarm(a) => super::bench_xarm::run(a),
         What::Ur(a) => super::bench_ur::run(a),
         What::T265(a) => super::bench_t265::run(a),
+        What::Mini(a) => super::bench_mini::run(a),
     }
 }
 
