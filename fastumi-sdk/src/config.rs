@@ -92,6 +92,40 @@ pub struct RigConfig {
     /// The gripper-width calibration `fastumi calibrate-width` saves (docs/gripper-width.md).
     #[serde(default)]
     pub gripper_width: Option<crate::aruco::width::WidthCalibration>,
+    /// Device latencies the collection loop corrects (`fastumi calibrate-latency` writes
+    /// the camera's; docs/camera.md).
+    #[serde(default)]
+    pub timing: Option<TimingConfig>,
+}
+
+/// `[timing]`: how late each device stamps what it measured, subtracted from its stamps
+/// by the collection loop.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TimingConfig {
+    /// Camera frames: stamp minus the moment the image was taken (s). UMI measured about
+    /// 0.125 s for a GoPro through an HDMI capture card.
+    pub camera_latency_s: f64,
+    /// Tracker poses: stamp minus the moment measured (s).
+    pub tracker_latency_s: f64,
+}
+
+impl TimingConfig {
+    /// Checks both are finite and within (-1, 2) s.
+    pub fn validate(&self) -> Result<()> {
+        for (name, v) in [
+            ("camera_latency_s", self.camera_latency_s),
+            ("tracker_latency_s", self.tracker_latency_s),
+        ] {
+            if !(v.is_finite() && v > -1.0 && v < 2.0) {
+                return Err(Error::config(
+                    "[timing]",
+                    format!("{name} = {v}: expected a latency between -1 and 2 s"),
+                ));
+            }
+        }
+        Ok(())
+    }
 }
 
 fn default_name() -> String {
@@ -114,6 +148,7 @@ impl Default for RigConfig {
             scenario: None,
             frames: None,
             gripper_width: None,
+            timing: None,
         }
     }
 }
@@ -121,7 +156,12 @@ impl Default for RigConfig {
 impl RigConfig {
     /// Parses a rig from TOML text; `source_name` names it in errors.
     pub fn from_toml_str(text: &str, source_name: &str) -> Result<Self> {
-        toml::from_str(text).map_err(|e| Error::config(source_name, e.to_string()))
+        let rig: RigConfig =
+            toml::from_str(text).map_err(|e| Error::config(source_name, e.to_string()))?;
+        if let Some(t) = &rig.timing {
+            t.validate()?;
+        }
+        Ok(rig)
     }
 
     /// Reads a rig file.
@@ -132,9 +172,72 @@ impl RigConfig {
     }
 }
 
+/// A rig file's text with `camera_latency_s` in `[timing]` replaced by `line` (a whole
+/// `camera_latency_s = ...` line): the section or key is added when missing, every other
+/// line is kept as it was, comments included.
+pub fn set_camera_latency_line(text: &str, line: &str) -> String {
+    let lines: Vec<&str> = text.lines().collect();
+    let is_key = |l: &str| {
+        l.trim_start()
+            .strip_prefix("camera_latency_s")
+            .is_some_and(|rest| rest.trim_start().starts_with('='))
+    };
+    let mut out: Vec<String> = lines.iter().map(|l| l.to_string()).collect();
+    match lines.iter().position(|l| l.trim() == "[timing]") {
+        Some(h) => {
+            let end = lines[h + 1..]
+                .iter()
+                .position(|l| l.trim_start().starts_with('['))
+                .map_or(lines.len(), |i| h + 1 + i);
+            match (h + 1..end).find(|&i| is_key(lines[i])) {
+                Some(i) => out[i] = line.to_string(),
+                None => out.insert(h + 1, line.to_string()),
+            }
+        }
+        None => {
+            if out.last().is_some_and(|l| !l.trim().is_empty()) {
+                out.push(String::new());
+            }
+            out.push("[timing]".into());
+            out.push(line.to_string());
+        }
+    }
+    let mut text = out.join("\n");
+    text.push('\n');
+    text
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn timing_parses_is_checked_and_the_latency_line_is_set_in_place() {
+        let rig = RigConfig::from_toml_str("[timing]\ncamera_latency_s = 0.125\n", "t").unwrap();
+        assert_eq!(rig.timing.unwrap().camera_latency_s, 0.125);
+        let e = RigConfig::from_toml_str("[timing]\ncamera_latency_s = 5.0\n", "t").unwrap_err();
+        assert!(e.to_string().contains("camera_latency_s = 5"), "{e}");
+        assert!(RigConfig::from_toml_str("[timing]\ncamera_lat = 0.1\n", "t").is_err());
+
+        let line = "camera_latency_s = 0.1300  # calibrated";
+        // Appended when missing.
+        let t = set_camera_latency_line("name = \"r\"\n", line);
+        assert_eq!(t, format!("name = \"r\"\n\n[timing]\n{line}\n"));
+        // Replaced in place, the rest kept.
+        let before = "# my rig\n[timing]\ntracker_latency_s = 0.0\ncamera_latency_s = 0.1 # old\n\n[camera]\nbackend = \"sim\"\n";
+        let t = set_camera_latency_line(before, line);
+        assert_eq!(t, before.replace("camera_latency_s = 0.1 # old", line));
+        let rig = RigConfig::from_toml_str(&t, "t").unwrap();
+        assert_eq!(rig.timing.unwrap().camera_latency_s, 0.13);
+        // Added to a [timing] that lacks it, not to the next section.
+        let t = set_camera_latency_line(
+            "[timing]\ntracker_latency_s = 0.01\n[camera]\nbackend = \"sim\"\n",
+            line,
+        );
+        let rig = RigConfig::from_toml_str(&t, "t").unwrap();
+        assert_eq!(rig.timing.unwrap().camera_latency_s, 0.13);
+        assert_eq!(rig.timing.unwrap().tracker_latency_s, 0.01);
+    }
     use crate::sim::SimTrackerConfig;
 
     #[test]

@@ -13,6 +13,7 @@ pub mod execution;
 pub mod frames;
 pub mod geometry;
 pub mod kinematics;
+pub mod latency;
 pub mod pacing;
 pub mod plot_text;
 pub mod quality;

@@ -237,6 +237,11 @@ pub struct SyncStats {
     pub frames_received: u64,
     /// Frames dropped because the queue was full.
     pub frames_dropped: u64,
+    /// Frames the camera's own sequence numbers say never reached the loop (lost by the
+    /// driver, dropped or skipped as corrupt by the backend): gaps between consecutive
+    /// received frames.
+    #[serde(default)]
+    pub frames_skipped: u64,
     /// Frames retained by the decimator.
     pub frames_retained: u64,
     /// Retained frames without usable poses around them (not stored).
@@ -306,6 +311,8 @@ pub struct Progress {
 struct ReaderStats {
     received: u64,
     dropped: u64,
+    /// Gaps in the device's sequence numbers (cameras).
+    skipped: u64,
     fault: Option<Error>,
 }
 
@@ -571,6 +578,7 @@ where
         let mut halt = halt_rx.clone();
         let cam_task = tokio::spawn(async move {
             let mut st = ReaderStats::default();
+            let mut last_sequence: Option<u64> = None;
             loop {
                 tokio::select! {
                     biased;
@@ -579,6 +587,10 @@ where
                         Ok(f) if f.host < stale_before => {}
                         Ok(f) => {
                             st.received += 1;
+                            let seq = f.value.sequence;
+                            if let Some(prev) = last_sequence.replace(seq) {
+                                st.skipped += seq.saturating_sub(prev).saturating_sub(1);
+                            }
                             let n = f.value.data.len() as u64;
                             let admitted = cam_queued.try_take(n);
                             if !admitted || ftx.try_send(f).is_err() {
@@ -832,6 +844,7 @@ where
             tracker_rate_hz: self.rates.0,
             frames_received: cam_st.received,
             frames_dropped: cam_st.dropped,
+            frames_skipped: cam_st.skipped,
             frames_retained: frame_t.len() as u64,
             frames_unpaired: (frame_t.len() - kept) as u64,
             poses_received: trk_st.received,

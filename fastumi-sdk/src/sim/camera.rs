@@ -52,8 +52,16 @@ pub struct SimCameraConfig {
     pub d_min_px: Option<f64>,
     /// Marker centre distance when fully open (px); default 566 px scaled to the width.
     pub d_max_px: Option<f64>,
-    /// Delay between exposure and arrival on the host (s).
+    /// Delay between exposure and arrival on the host (s): a frame stamped at `t` shows
+    /// the scene at `t - latency_s`, as a capture card's frames do (`fastumi
+    /// calibrate-latency` measures it).
     pub latency_s: f64,
+    /// A marker fixed in the world that the handheld looks at: the target of
+    /// `fastumi calibrate-latency` (with the scenario's `motion = "wave"`).
+    pub world_marker: Option<WorldMarker>,
+    /// Every `drop_every`-th frame never arrives (a gap in the sequence numbers), as when
+    /// a capture card's driver drops frames.
+    pub drop_every: Option<u64>,
     /// Stop delivering at this time (s), to simulate a stalled capture card.
     pub stall_at_s: Option<f64>,
     /// How long `next_frame` waits before reporting a stalled stream (s).
@@ -73,6 +81,8 @@ impl Default for SimCameraConfig {
             d_min_px: None,
             d_max_px: None,
             latency_s: 0.0,
+            world_marker: None,
+            drop_every: None,
             stall_at_s: None,
             timeout_s: 0.5,
         }
@@ -98,6 +108,39 @@ impl SimCameraConfig {
     /// The image row of the marker centres.
     pub fn marker_row(&self) -> f64 {
         self.height as f64 - 0.95 * self.marker_size()
+    }
+}
+
+/// A printed ArUco marker fixed in the world, seen through an equidistant fisheye lens
+/// (image distance from the centre = `focal_px` x angle off the axis).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct WorldMarker {
+    /// `DICT_4X4_50` id (not one of the fingertip ids).
+    pub id: usize,
+    /// Centre in the tracker's world frame (m); default half a metre ahead of the start.
+    pub position_m: [f64; 3],
+    /// Side, black border included (m).
+    pub side_m: f64,
+    /// Pixels per radian off the image centre; default width / 2.2 (a GoPro-wide view).
+    pub focal_px: Option<f64>,
+}
+
+impl Default for WorldMarker {
+    fn default() -> Self {
+        WorldMarker {
+            id: 7,
+            position_m: [0.0, 0.0, -0.5],
+            side_m: 0.12,
+            focal_px: None,
+        }
+    }
+}
+
+impl WorldMarker {
+    /// The lens scale for an image `width` px wide (px per radian).
+    pub fn focal(&self, width: u32) -> f64 {
+        self.focal_px.unwrap_or(width as f64 / 2.2)
     }
 }
 
@@ -154,6 +197,23 @@ impl<C: Clock> SimCamera<C> {
                 "sim camera",
                 format!("rate_hz = {}", config.rate_hz),
             ));
+        }
+        if let Some(m) = &config.world_marker {
+            if marker_cells(m.id).is_none() || config.marker_ids.contains(&m.id) {
+                return Err(Error::config(
+                    "sim camera",
+                    format!(
+                        "world marker id {} must be in DICT_4X4_50 and not a fingertip id",
+                        m.id
+                    ),
+                ));
+            }
+            if !(m.side_m > 0.0 && m.position_m.iter().all(|v| v.is_finite())) {
+                return Err(Error::config(
+                    "sim camera",
+                    "world marker needs side_m > 0 and a finite position",
+                ));
+            }
         }
         for id in config.marker_ids {
             if marker_cells(id).is_none() {
@@ -212,6 +272,33 @@ impl<C: Clock> SimCamera<C> {
         }
     }
 
+    /// Where the world marker appears at `t_s` seconds after start: centre (px, OpenCV
+    /// convention), side (px) and in-image rotation (rad); `None` without one or when it
+    /// is behind the camera.
+    pub fn world_marker_view(&self, t_s: f64) -> Option<((f64, f64), f64, f64)> {
+        let m = self.config.world_marker.as_ref()?;
+        let pose = self.scenario.pose_at(t_s);
+        let [x, y, z] = m.position_m;
+        // The camera looks along the tracker's -Z, +X right, +Y up.
+        let p = pose.inverse_transform_point(&nalgebra::Point3::new(x, y, z));
+        let depth = -p.z;
+        if depth < 0.05 {
+            return None;
+        }
+        let f = m.focal(self.config.width);
+        let (ax, ay) = (p.x.atan2(depth), (-p.y).atan2(depth));
+        let (cx, cy) = (
+            self.config.width as f64 / 2.0,
+            self.config.height as f64 / 2.0,
+        );
+        let up = pose.rotation.inverse() * nalgebra::Vector3::y();
+        Some((
+            (cx + f * ax, cy + f * ay),
+            f * m.side_m / depth,
+            up.x.atan2(up.y),
+        ))
+    }
+
     /// Its settings.
     pub fn config(&self) -> &SimCameraConfig {
         &self.config
@@ -238,6 +325,21 @@ impl<C: Clock> SimCamera<C> {
             let dst = (y * w + x0) * bpp;
             let n = (x1 - x0) * bpp;
             buf[dst..dst + n].copy_from_slice(&self.texture[src..src + n]);
+        }
+        if let (Some(m), Some(((mx, my), side, angle))) =
+            (&c.world_marker, self.world_marker_view(t_s))
+        {
+            draw_marker(
+                &mut buf,
+                w,
+                h,
+                c.format,
+                m.id,
+                mx + 0.5,
+                my + 0.5,
+                side,
+                angle,
+            );
         }
         let truth = self.marker_truth(t_s);
         let max = self.scenario.config().max_width_m;
@@ -486,6 +588,11 @@ impl<C: Clock + 'static> Camera for SimCamera<C> {
         let Some(t0) = self.started_at else {
             return Err(Error::not_enabled("sim camera", "next_frame", "start()"));
         };
+        if let Some(n) = self.config.drop_every.filter(|&n| n > 1)
+            && (self.next_index + 1) % n == 0
+        {
+            self.next_index += 1;
+        }
         let t_s = self.next_index as f64 / self.config.rate_hz;
         if let Some(stall) = self.config.stall_at_s
             && t_s >= stall

@@ -23,11 +23,13 @@ use std::sync::Arc;
 use serde::{Deserialize, Serialize};
 
 pub use arm::{SIM6_URDF, SimArm, SimArmConfig, SimArmFault, SimArmProbe, sim6_model};
-pub use camera::{D_MAX_PX_1920, D_MIN_PX_1920, MarkerTruth, SimCamera, SimCameraConfig};
+pub use camera::{
+    D_MAX_PX_1920, D_MIN_PX_1920, MarkerTruth, SimCamera, SimCameraConfig, WorldMarker,
+};
 pub use frames::{SIM_TRACKER_TO_GRIPPER_RPY_RAD, sim_rig_frames};
 pub use gripper::{SimGripper, SimGripperProbe, handheld_profile};
 pub use rng::SimRng;
-pub use scenario::{Scenario, ScenarioConfig};
+pub use scenario::{Motion, Scenario, ScenarioConfig};
 pub use tracker::{ConfidenceStretch, SimTracker, SimTrackerConfig};
 
 use crate::clock::Clock;

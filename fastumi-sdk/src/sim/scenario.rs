@@ -26,6 +26,21 @@ pub struct ScenarioConfig {
     pub object_width_m: f64,
     /// How far forward the object lies (m).
     pub reach_m: f64,
+    /// What the hand does: the pick-and-place (default) or the latency-calibration wave.
+    pub motion: Motion,
+}
+
+/// The scripted motion of the handheld.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Motion {
+    /// The pick-and-place demonstration.
+    #[default]
+    PickAndPlace,
+    /// `fastumi calibrate-latency`'s gesture: the handheld held in front of a marker and
+    /// turned left-right and up-down irregularly (a sum of incommensurate sines, phases
+    /// from the seed), so the marker's bearing in the image sweeps at up to ~1.5 rad/s.
+    Wave,
 }
 
 impl Default for ScenarioConfig {
@@ -36,6 +51,7 @@ impl Default for ScenarioConfig {
             max_width_m: 0.088,
             object_width_m: 0.03,
             reach_m: 0.30,
+            motion: Motion::PickAndPlace,
         }
     }
 }
@@ -137,9 +153,28 @@ impl Scenario {
         out
     }
 
+    fn wave(&self, t_s: f64) -> Pose {
+        let mut rng = SimRng::new(self.config.seed, 0x7761_7665);
+        let mut phase = || rng.range(0.0, std::f64::consts::TAU);
+        let tau = std::f64::consts::TAU;
+        let (p1, p2, p3, p4, p5, p6) = (phase(), phase(), phase(), phase(), phase(), phase());
+        // Starts still (at the identity) and fades the gesture in over the first second.
+        let ramp = (t_s / 1.0).clamp(0.0, 1.0);
+        let ramp = ramp * ramp * (3.0 - 2.0 * ramp);
+        let wave = |a: f64, f: f64, p: f64| a * ((tau * f * t_s + p).sin() - p.sin());
+        let yaw = ramp * (wave(0.30, 0.37, p1) + wave(0.12, 1.13, p2));
+        let pitch = ramp * (wave(0.20, 0.53, p3) + wave(0.08, 1.61, p4));
+        let roll = ramp * wave(0.05, 0.29, p5);
+        let sway = ramp * wave(0.02, 0.41, p6);
+        Self::pose(sway, 0.5 * sway, 0.0, pitch, yaw, roll)
+    }
+
     fn at(&self, t_s: f64) -> (Pose, f64) {
         let c = &self.config;
         let t_s = if t_s.is_finite() { t_s.max(0.0) } else { 0.0 };
+        if c.motion == Motion::Wave {
+            return (self.wave(t_s), c.max_width_m);
+        }
         let cycle = (t_s / c.cycle_s).floor();
         let local = t_s - cycle * c.cycle_s;
         let segs = self.segments(cycle as u64);
