@@ -53,6 +53,10 @@ enum Command {
     CalibrateWidth(cmd::calibrate_width::Args),
     /// Execute a recorded episode on the simulated arm and report tracking and limits.
     Replay(cmd::replay::Args),
+    /// Measure the camera's latency relative to the tracker by waving at a marker.
+    CalibrateLatency(cmd::calibrate_latency::Args),
+    /// V4L2 byte streams: write one from the simulated camera, record one from a card.
+    V4l2(cmd::v4l2::Args),
 }
 
 fn init_logging(verbose: u8) {
@@ -105,6 +109,8 @@ fn main() -> ExitCode {
         Command::Convert(args) => cmd::convert::run(args),
         Command::Export(args) => cmd::export::run(args),
         Command::Replay(args) => cmd::replay::run(args),
+        Command::CalibrateLatency(args) => cmd::calibrate_latency::run(args),
+        Command::V4l2(args) => cmd::v4l2::run(args),
     };
     match result {
         Ok(code) => code,

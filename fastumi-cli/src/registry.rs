@@ -32,6 +32,12 @@ pub fn backends() -> Vec<Backend> {
             description: "simulated GoPro fisheye view with ArUco DICT_4X4_50 fingertip markers",
         },
         Backend {
+            family: "camera",
+            name: "v4l2",
+            crate_name: "fastumi-v4l2",
+            description: "UVC capture card (GoPro HDMI) over V4L2: mmap, kernel timestamps, YUYV/MJPEG to BGR; `replay` plays a recorded stream",
+        },
+        Backend {
             family: "arm",
             name: "sim",
             crate_name: "fastumi-sdk",

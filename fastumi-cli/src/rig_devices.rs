@@ -34,7 +34,8 @@ pub fn open_recording_devices<K: Clock + Clone + 'static>(
 ) -> Result<(BoxedTracker, BoxedCamera), String> {
     let sim = SimRig::new(sim_cfg, clock.clone()).map_err(|e| e.to_string())?;
     let tracker = open_tracker(&rig.tracker, sim.tracker, clock)?;
-    let camera = open_camera(&rig.camera, sim.camera, clock)?;
+    let latency_s = rig.timing.map_or(0.0, |t| t.camera_latency_s);
+    let camera = open_camera(&rig.camera, sim.camera, clock, latency_s)?;
     Ok((tracker, camera))
 }
 
@@ -50,14 +51,23 @@ fn open_tracker<K: Clock + Clone + 'static>(
     }
 }
 
-/// The camera a section names; `sim` is the simulated rig's.
+/// The camera a section names; `sim` is the simulated rig's. `latency_s` is the rig's
+/// calibrated camera latency (`[timing]`), for backends that stamp `device_s` with it.
 fn open_camera<K: Clock + Clone + 'static>(
     section: &DeviceSection,
     sim: SimCamera<K>,
-    _clock: &K,
+    clock: &K,
+    latency_s: f64,
 ) -> Result<BoxedCamera, String> {
     match section.backend.as_str() {
         SIM => Ok(Box::new(sim)),
+        fastumi_v4l2::BACKEND => {
+            let cfg: fastumi_v4l2::V4l2Config =
+                section.settings_as("camera").map_err(|e| e.to_string())?;
+            let cam = fastumi_v4l2::V4l2Camera::open(cfg, latency_s, clock.clone())
+                .map_err(|e| e.to_string())?;
+            Ok(Box::new(cam))
+        }
         other => Err(unknown("camera", other)),
     }
 }

@@ -324,7 +324,8 @@ pub fn estimate(rec: &LatencyRecording, cfg: &LatencyConfig) -> Result<LatencyEs
 
 /// Records `duration_s` of a calibration run: every tracker orientation, and the bearing
 /// of marker `marker_id` in every frame (through a fisheye of `focal_px` pixels per
-/// radian). Both devices must be started; frames and poses keep their own stamps, so a
+/// radian; default width / 2.2, a GoPro-wide view: the scale does not change the
+/// estimate). Both devices must be started; frames and poses keep their own stamps, so a
 /// detector slower than the camera costs frames (counted by the camera), not accuracy.
 pub async fn record<P, C, K>(
     tracker: &mut P,
@@ -332,17 +333,17 @@ pub async fn record<P, C, K>(
     clock: &K,
     duration_s: f64,
     marker_id: usize,
-    focal_px: f64,
+    focal_px: Option<f64>,
 ) -> Result<LatencyRecording>
 where
     P: PoseTracker + ?Sized,
     C: Camera + ?Sized,
     K: Clock + ?Sized,
 {
-    if !(duration_s.is_finite() && duration_s > 0.0 && focal_px > 0.0) {
+    if !(duration_s.is_finite() && duration_s > 0.0 && focal_px.is_none_or(|f| f > 0.0)) {
         return Err(Error::config(
             "latency calibration",
-            format!("duration {duration_s} s, focal {focal_px} px: both must be > 0"),
+            format!("duration {duration_s} s, focal {focal_px:?} px: both must be > 0"),
         ));
     }
     let camera_rate_hz = camera.nominal_rate_hz()?;
@@ -371,7 +372,7 @@ where
             .map_err(|e| Error::invalid_data("marker detection", e.to_string()))?;
             detector = det;
             if let Some(((x, y), w, h)) = found? {
-                let (az, el) = bearing(x, y, w, h, focal_px);
+                let (az, el) = bearing(x, y, w, h, focal_px.unwrap_or(w as f64 / 2.2));
                 bearings.push(BearingSample {
                     t_s: f.host.as_secs_f64(),
                     azimuth_rad: az,
@@ -436,9 +437,16 @@ mod tests {
                 SimTracker::new(SimTrackerConfig::default(), scenario, clock.clone()).unwrap();
             tracker.start().await.unwrap();
             camera.start().await.unwrap();
-            record(&mut tracker, &mut camera, &clock, 10.0, marker.id, focal)
-                .await
-                .unwrap()
+            record(
+                &mut tracker,
+                &mut camera,
+                &clock,
+                10.0,
+                marker.id,
+                Some(focal),
+            )
+            .await
+            .unwrap()
         })
     }
 

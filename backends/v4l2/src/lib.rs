@@ -13,6 +13,9 @@ pub mod stream;
 #[allow(unsafe_code, missing_docs)]
 pub mod sys;
 
+/// The name rig files use: `backend = "v4l2"`.
+pub const BACKEND: &str = "v4l2";
+
 pub use camera::{CaptureStats, V4l2Camera};
 pub use config::{CaptureFormat, ReplayEnd, V4l2Config, YuvMatrix};
 pub use device::{ProbedDevice, probe};

@@ -11,11 +11,18 @@ pub struct Args {
     /// Print JSON instead of a table.
     #[arg(long)]
     json: bool,
+    /// Also look for connected devices: V4L2 capture nodes with their formats, sizes and
+    /// rates.
+    #[arg(long)]
+    probe: bool,
 }
 
 /// Lists the backends.
 pub fn run(args: Args) -> CmdResult {
     let list = backends();
+    if args.probe {
+        return super::probe_v4l2::print(&list, args.json);
+    }
     if args.json {
         print_json(&list)?;
     } else {

@@ -2,8 +2,10 @@
 
 pub mod bench;
 pub mod bench_arm;
+pub mod bench_camera;
 pub mod bench_ur;
 pub mod bench_xarm;
+pub mod calibrate_latency;
 pub mod calibrate_width;
 pub mod check;
 pub mod convert;
@@ -14,10 +16,12 @@ pub mod export;
 pub mod fk;
 pub mod ik;
 pub mod inspect;
+pub mod probe_v4l2;
 pub mod record;
 pub mod replay;
 pub mod sim;
 pub mod sim_robotiq;
 pub mod sim_ur;
 pub mod sim_xarm;
+pub mod v4l2;
 pub mod width;

@@ -179,7 +179,12 @@ pub fn run(args: Args) -> CmdResult {
     }
     // Each device's info attributes say whether it was simulated; the root `sim` attribute
     // keeps the recorded-data default.
-    let config = collect_config(&args, args.sim_attr.unwrap_or(false))?;
+    let mut config = collect_config(&args, args.sim_attr.unwrap_or(false))?;
+    // The rig's calibrated latencies (`fastumi calibrate-latency`), corrected by the loop.
+    if let Some(t) = rig.timing {
+        config.camera_latency_s = t.camera_latency_s;
+        config.tracker_latency_s = t.tracker_latency_s;
+    }
     // Without a keyboard, a simulated operator starts each episode at the start pose, at
     // the beginning of a cycle of the simulated demonstration (as a person would), rather
     // than back to back in the middle of a motion.
@@ -392,7 +397,10 @@ pub fn print_report(report: &SessionReport, json: bool) -> CmdResult {
                     e.index.to_string(),
                     e.steps.to_string(),
                     format!("{:.2}", e.duration_s),
-                    format!("{}/{}", e.sync.frames_dropped, e.sync.poses_dropped),
+                    format!(
+                        "{}/{}/{}",
+                        e.sync.frames_dropped, e.sync.frames_skipped, e.sync.poses_dropped
+                    ),
                     e.sync
                         .nearest_dt_s
                         .map(|s| {
@@ -435,7 +443,7 @@ pub fn print_report(report: &SessionReport, json: bool) -> CmdResult {
                 "episode",
                 "steps",
                 "s",
-                "dropped f/p",
+                "dropped f/skipped f/p",
                 "|dt| ms min/med/max",
                 "filled",
                 "drift",
