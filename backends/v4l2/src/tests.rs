@@ -523,3 +523,33 @@ fn settings_are_checked() {
     let t: Result<V4l2Config, _> = toml::from_str("widht = 1920");
     assert!(t.unwrap_err().to_string().contains("widht"));
 }
+
+/// The example rig's camera section and each commented alternative parse.
+#[test]
+fn the_example_rig_file_and_its_alternatives_parse() {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../examples/rigs/gopro-v4l2-camera.toml");
+    let text = std::fs::read_to_string(&path).unwrap();
+    let rig: toml::Table = toml::from_str(&text).unwrap();
+    let settings = rig["camera"]["settings"].clone();
+    let cfg: V4l2Config = settings.try_into().unwrap();
+    cfg.validate().unwrap();
+    assert_eq!(cfg.format, CaptureFormat::Yuyv);
+    assert_eq!(rig["timing"]["camera_latency_s"].as_float(), Some(0.125));
+    let mut alternatives = 0;
+    let mut block: Option<Vec<String>> = None;
+    for line in text.lines() {
+        if line.starts_with("# --- alternative") && line.ends_with("(begin) ---") {
+            block = Some(Vec::new());
+        } else if line.starts_with("# --- alternative") && line.ends_with("(end) ---") {
+            let body = block.take().unwrap().join("\n");
+            let t: toml::Table = toml::from_str(&body).unwrap_or_else(|e| panic!("{body}\n{e}"));
+            let cfg: V4l2Config = t["camera"]["settings"].clone().try_into().unwrap();
+            cfg.validate().unwrap();
+            alternatives += 1;
+        } else if let Some(b) = block.as_mut() {
+            b.push(line.strip_prefix("# ").unwrap_or(line).to_string());
+        }
+    }
+    assert_eq!(alternatives, 2);
+}
