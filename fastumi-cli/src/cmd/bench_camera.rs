@@ -47,8 +47,12 @@ pub struct Args {
 #[derive(Debug, Serialize)]
 struct Timing {
     case: String,
+    /// Thread CPU time per frame (ms), median.
     median_ms: f64,
+    /// Thread CPU time per frame (ms), 90th percentile.
     p90_ms: f64,
+    /// Wall time per frame (ms), median: includes waiting for a core on a loaded host.
+    wall_median_ms: f64,
     vs_memcpy: f64,
 }
 
@@ -71,17 +75,36 @@ struct Report {
     recording: Vec<Throughput>,
 }
 
-fn time_ms(iters: usize, mut f: impl FnMut()) -> (f64, f64) {
+/// CPU time of this thread (s): what a conversion costs one core, whatever else the
+/// machine runs (wall time on a loaded host mostly measures waiting for a core).
+fn thread_cpu_s() -> f64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: a valid timespec to write; CLOCK_THREAD_CPUTIME_ID exists on Linux.
+    #[allow(unsafe_code)]
+    let rc = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
+    if rc != 0 {
+        return f64::NAN;
+    }
+    ts.tv_sec as f64 + ts.tv_nsec as f64 * 1e-9
+}
+
+/// Median and p90 of the thread CPU time (ms), and the median wall time (ms).
+fn time_ms(iters: usize, mut f: impl FnMut()) -> (f64, f64, f64) {
     f();
-    let mut t: Vec<f64> = (0..iters.max(1))
+    let (mut cpu, mut wall): (Vec<f64>, Vec<f64>) = (0..iters.max(1))
         .map(|_| {
-            let s = Instant::now();
+            let (c, s) = (thread_cpu_s(), Instant::now());
             f();
-            s.elapsed().as_secs_f64() * 1e3
+            ((thread_cpu_s() - c) * 1e3, s.elapsed().as_secs_f64() * 1e3)
         })
-        .collect();
-    t.sort_by(f64::total_cmp);
-    (t[t.len() / 2], t[(t.len() * 9 / 10).min(t.len() - 1)])
+        .unzip();
+    cpu.sort_by(f64::total_cmp);
+    wall.sort_by(f64::total_cmp);
+    let n = cpu.len();
+    (cpu[n / 2], cpu[(n * 9 / 10).min(n - 1)], wall[n / 2])
 }
 
 fn frame_1080p(t_s: f64) -> Result<Vec<u8>, Box<dyn std::error::Error + Send + Sync>> {
@@ -183,7 +206,7 @@ pub fn run(a: Args) -> CmdResult {
     let mjpeg = bgr_to_mjpeg(&bgr, 1920, 1080, 85, true)?;
     let mjpeg_dht = bgr_to_mjpeg(&bgr, 1920, 1080, 85, false)?;
     let mut sink = vec![0u8; bgr.len()];
-    let (copy_med, copy_p90) = time_ms(a.iters, || {
+    let (copy_med, copy_p90, copy_wall) = time_ms(a.iters, || {
         sink.copy_from_slice(&bgr);
         std::hint::black_box(&sink);
     });
@@ -193,13 +216,15 @@ pub fn run(a: Args) -> CmdResult {
         case: "memcpy of a 1080p BGR frame (6.2 MB), baseline".into(),
         median_ms: copy_med,
         p90_ms: copy_p90,
+        wall_median_ms: copy_wall,
         vs_memcpy: 1.0,
     }];
-    let mut push = |case: &str, (m, p): (f64, f64)| {
+    let mut push = |case: &str, (m, p, w): (f64, f64, f64)| {
         cases.push(Timing {
             case: case.into(),
             median_ms: m,
             p90_ms: p,
+            wall_median_ms: w,
             vs_memcpy: m / copy_med.max(1e-9),
         })
     };
@@ -292,11 +317,21 @@ pub fn run(a: Args) -> CmdResult {
                 t.case.clone(),
                 format!("{:.2}", t.median_ms),
                 format!("{:.2}", t.p90_ms),
+                format!("{:.2}", t.wall_median_ms),
                 format!("{:.1}x", t.vs_memcpy),
             ]
         })
         .collect();
-    print_table(&["conversion", "median ms", "p90 ms", "vs memcpy"], &rows);
+    print_table(
+        &[
+            "conversion (one core)",
+            "CPU median ms",
+            "CPU p90 ms",
+            "wall median ms",
+            "CPU vs memcpy",
+        ],
+        &rows,
+    );
     if !report.recording.is_empty() {
         let rows: Vec<Vec<String>> = report
             .recording
