@@ -56,6 +56,10 @@ enum Command {
     Replay(cmd::replay::Args),
     /// Control a GoPro over USB (Open GoPro HTTP): status, settings, shutter, webcam.
     Gopro(cmd::gopro::Args),
+    /// Measure the camera's latency relative to the tracker by waving at a marker.
+    CalibrateLatency(cmd::calibrate_latency::Args),
+    /// V4L2 byte streams: write one from the simulated camera, record one from a card.
+    V4l2(cmd::v4l2::Args),
 }
 
 fn init_logging(verbose: u8) {
@@ -109,6 +113,8 @@ fn main() -> ExitCode {
         Command::Export(args) => cmd::export::run(args),
         Command::Replay(args) => cmd::replay::run(args),
         Command::Gopro(args) => cmd::gopro::run(args),
+        Command::CalibrateLatency(args) => cmd::calibrate_latency::run(args),
+        Command::V4l2(args) => cmd::v4l2::run(args),
     };
     match result {
         Ok(code) => code,

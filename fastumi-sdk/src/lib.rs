@@ -14,6 +14,7 @@ pub mod episode;
 pub mod execution;
 pub mod frames;
 pub mod kinematics;
+pub mod latency;
 pub mod plot_text;
 pub mod quality;
 pub mod sim;

@@ -29,6 +29,8 @@ enum What {
     /// The RoboBaton MINI client: decode throughput, latency and lost poses against its
     /// simulator on loopback.
     Mini(super::bench_mini::Args),
+    /// V4L2 camera: conversion per frame and frames delivered from a recorded stream.
+    Camera(super::bench_camera::Args),
 }
 
 #[derive(Debug, clap::Args)]
@@ -61,6 +63,7 @@ pub fn run(args: Args) -> CmdResult {
         What::Ur(a) => super::bench_ur::run(a),
         What::T265(a) => super::bench_t265::run(a),
         What::Mini(a) => super::bench_mini::run(a),
+        What::Camera(a) => super::bench_camera::run(a),
     }
 }
 
