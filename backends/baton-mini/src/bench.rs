@@ -207,8 +207,9 @@ pub async fn stream_bench(seconds: f64) -> Result<StreamBench> {
     let mut mini = BatonMini::new(sim.client_config(), clock.clone())?;
     mini.start().await?;
     let seconds = seconds.max(0.1);
-    // The baseline runs at the same time, so both see the same load on this host.
-    let baseline_run = baseline(clock.clone(), (seconds * 200.0) as usize);
+    // The baseline runs at the same time in a task of its own, so both see the same load
+    // on this host and neither waits on the other.
+    let baseline_run = tokio::spawn(baseline(clock.clone(), (seconds * 200.0) as usize));
     let client_run = async {
         let end = clock.now() + Duration::from_secs_f64(seconds);
         let mut us = Vec::new();
@@ -226,8 +227,10 @@ pub async fn stream_bench(seconds: f64) -> Result<StreamBench> {
         }
         Ok::<_, fastumi_sdk::Error>((us, late_gaps))
     };
-    let (client, baseline_tcp) = tokio::join!(client_run, baseline_run);
-    let ((us, late_gaps), baseline_tcp) = (client?, baseline_tcp?);
+    let (us, late_gaps) = client_run.await?;
+    let baseline_tcp = baseline_run.await.map_err(|e| fastumi_sdk::Error::Cancelled {
+        reason: format!("baseline task: {e}"),
+    })??;
     // Stop the sender, let everything in flight arrive, then compare the counts.
     sim.inject(MiniFault::Stall(3600.0));
     while mini.next_sample().await.is_ok() {}
