@@ -228,9 +228,11 @@ pub async fn stream_bench(seconds: f64) -> Result<StreamBench> {
         Ok::<_, fastumi_sdk::Error>((us, late_gaps))
     };
     let (us, late_gaps) = client_run.await?;
-    let baseline_tcp = baseline_run.await.map_err(|e| fastumi_sdk::Error::Cancelled {
-        reason: format!("baseline task: {e}"),
-    })??;
+    let baseline_tcp = baseline_run
+        .await
+        .map_err(|e| fastumi_sdk::Error::Cancelled {
+            reason: format!("baseline task: {e}"),
+        })??;
     // Stop the sender, let everything in flight arrive, then compare the counts.
     sim.inject(MiniFault::Stall(3600.0));
     while mini.next_sample().await.is_ok() {}
