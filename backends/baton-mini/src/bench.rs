@@ -230,7 +230,7 @@ pub async fn stream_bench(seconds: f64) -> Result<StreamBench> {
     let (us, late_gaps) = client_run.await?;
     let baseline_tcp = baseline_run
         .await
-        .map_err(|e| fastumi_sdk::Error::Cancelled {
+        .map_err(|e| fastumi_core::Error::Cancelled {
             reason: format!("baseline task: {e}"),
         })??;
     // Stop the sender, let everything in flight arrive, then compare the counts.

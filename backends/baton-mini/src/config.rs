@@ -255,7 +255,7 @@ mod tests {
             env!("CARGO_MANIFEST_DIR"),
             "/../../examples/rigs/mini-gopro.toml"
         );
-        let rig = fastumi_core::RigConfig::load(path).unwrap();
+        let rig = fastumi_sdk::RigConfig::load(path).unwrap();
         assert_eq!(rig.tracker.backend, "baton-mini");
         let c: MiniConfig = rig.tracker.settings_as("tracker").unwrap();
         c.validate().unwrap();

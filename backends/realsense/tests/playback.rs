@@ -9,7 +9,7 @@ use fastumi_realsense::decode::decode;
 use fastumi_realsense::ffi::{PoseFrame, count_bag_frames};
 use fastumi_realsense::fixtures::{SyntheticPose, demo_stream, write_bag};
 use fastumi_realsense::{T265Config, T265Tracker, keys};
-use fastumi_core::sim::ScenarioConfig;
+use fastumi_sdk::sim::ScenarioConfig;
 use fastumi_core::{Confidence, ErrorKind, MonotonicClock, PoseTracker, SimClock};
 
 fn extra(s: &fastumi_core::PoseSample, name: &str) -> f64 {
@@ -223,7 +223,7 @@ async fn truncated_and_foreign_files_and_a_missing_device_are_clear_errors() {
 fn the_example_rig_file_parses_into_the_settings() {
     let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("../../examples/rigs/t265-gopro.toml");
-    let rig = fastumi_core::RigConfig::load(&path).unwrap();
+    let rig = fastumi_sdk::RigConfig::load(&path).unwrap();
     assert_eq!(rig.tracker.backend, "t265");
     let cfg: T265Config = rig.tracker.settings_as("tracker").unwrap();
     cfg.validate().unwrap();
@@ -233,7 +233,7 @@ fn the_example_rig_file_parses_into_the_settings() {
         T265Config::default(),
         "the example spells out the defaults"
     );
-    let bad = fastumi_core::RigConfig::from_toml_str(
+    let bad = fastumi_sdk::RigConfig::from_toml_str(
         "[tracker]\nbackend = \"t265\"\n[tracker.settings]\npose_jumpin = true\n",
         "t.toml",
     )
