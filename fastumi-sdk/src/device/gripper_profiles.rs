@@ -52,7 +52,7 @@ pub const PROFILE_FIELDS: [&str; 7] = [
 ];
 
 /// The profiles that ship with the SDK, by name.
-const BUILT_IN: [(&str, &str); 4] = [
+const BUILT_IN: [(&str, &str); 5] = [
     (
         "handheld-parallel",
         include_str!("../../../grippers/profiles/handheld-parallel.toml"),
@@ -68,6 +68,10 @@ const BUILT_IN: [(&str, &str); 4] = [
     (
         "robotiq-2f140",
         include_str!("../../../grippers/profiles/robotiq-2f140.toml"),
+    ),
+    (
+        "franka-hand",
+        include_str!("../../../grippers/profiles/franka-hand.toml"),
     ),
 ];
 
@@ -114,7 +118,7 @@ impl GripperProfile {
     }
 
     /// A profile shipped with the SDK: `handheld-parallel`, `xarm-gripper`, `robotiq-2f85`,
-    /// `robotiq-2f140`.
+    /// `robotiq-2f140`, `franka-hand`.
     pub fn by_name(name: &str) -> Result<Self> {
         Ok(Self::built_in_file(name)?.profile)
     }
