@@ -45,6 +45,8 @@ pub struct FrankaArm {
     model: ArmModel,
     clock: Arc<ClockCore>,
     link: Option<Link>,
+    /// The last session's shared state, kept after `disconnect` for its figures.
+    last_session: Option<Arc<Shared>>,
     enabled: bool,
     /// The robot time (ms) the next set-point is for.
     next_slot: Option<u64>,
@@ -68,7 +70,11 @@ impl FrankaArm {
         if model.dof() != DOF {
             return Err(Error::config(
                 "Franka arm",
-                format!("model {} has {} joints; a Franka arm has 7", model.name, model.dof()),
+                format!(
+                    "model {} has {} joints; a Franka arm has 7",
+                    model.name,
+                    model.dof()
+                ),
             ));
         }
         let stall = Duration::from_millis(u64::from(config.state_timeout_ms));
@@ -77,6 +83,7 @@ impl FrankaArm {
             model,
             clock: ClockCore::new(stall),
             link: None,
+            last_session: None,
             enabled: false,
             next_slot: None,
         })
@@ -97,22 +104,24 @@ impl FrankaArm {
         self.link.as_ref().and_then(|l| l.shared.latest())
     }
 
-    /// What the 1 kHz thread counted since `connect`.
-    pub fn stats(&self) -> StreamStats {
+    fn session(&self) -> Option<&Arc<Shared>> {
         self.link
             .as_ref()
-            .map(|l| l.shared.stats())
-            .unwrap_or_default()
+            .map(|l| &l.shared)
+            .or(self.last_session.as_ref())
     }
 
-    /// Every joint command the 1 kHz thread wrote since `connect` (holds, set-points and
+    /// What the 1 kHz thread counted in the current session (or the last one, after
+    /// `disconnect`).
+    pub fn stats(&self) -> StreamStats {
+        self.session().map(|s| s.stats()).unwrap_or_default()
+    }
+
+    /// Every joint command the 1 kHz thread wrote in the current (or last) session (holds, set-points and
     /// brake steps alike), with the robot time (ms) of the cycle it answered: what the robot
     /// was asked to do, for checking against the limits.
     pub fn command_log(&self) -> Vec<(u64, [f64; 7])> {
-        self.link
-            .as_ref()
-            .map(|l| l.shared.commands())
-            .unwrap_or_default()
+        self.session().map(|s| s.commands()).unwrap_or_default()
     }
 
     /// Runs Franka's automatic error recovery (after a reflex), and clears the fault this
@@ -184,7 +193,11 @@ impl FrankaArm {
         }
         let (tx, rx) = oneshot::channel();
         let sent = link.requests.send(Request::Stop { reply: tx }).is_ok();
-        let finished = sent && matches!(tokio::time::timeout(FINISH_TIMEOUT, rx).await, Ok(Ok(Ok(()))));
+        let finished = sent
+            && matches!(
+                tokio::time::timeout(FINISH_TIMEOUT, rx).await,
+                Ok(Ok(Ok(())))
+            );
         if !finished && link.shared.is_streaming() {
             // The thread could not brake and finish (a stalled link): Franka's own stop.
             let robot = link.robot.clone();
@@ -243,7 +256,8 @@ impl Arm for FrankaArm {
             lead_ms: self.config.setpoint_lead_ms,
         };
         let (req_tx, req_rx) = std::sync::mpsc::channel();
-        let (up_tx, up_rx) = oneshot::channel::<std::result::Result<(Arc<Robot>, u16), FrankaArmError>>();
+        let (up_tx, up_rx) =
+            oneshot::channel::<std::result::Result<(Arc<Robot>, u16), FrankaArmError>>();
         let thread_shared = shared.clone();
         let addr = address.clone();
         self.clock.begin_session();
@@ -255,9 +269,9 @@ impl Arm for FrankaArm {
                 let connected = Robot::with_options(&addr, options)
                     .map_err(|e| FrankaArmError::from_franka("connect", e))
                     .and_then(|robot| {
-                        let first = robot
-                            .read_once()
-                            .map_err(|e| FrankaArmError::from_franka("reading the first state", e))?;
+                        let first = robot.read_once().map_err(|e| {
+                            FrankaArmError::from_franka("reading the first state", e)
+                        })?;
                         Ok((Arc::new(robot), first))
                     });
                 let robot = match connected {
@@ -294,7 +308,9 @@ impl Arm for FrankaArm {
         };
         match up {
             Ok((robot, server_version)) => {
-                tracing::info!("connected to Franka at {address}, FCI server version {server_version}");
+                tracing::info!(
+                    "connected to Franka at {address}, FCI server version {server_version}"
+                );
                 self.link = Some(Link {
                     robot,
                     shared,
@@ -363,6 +379,7 @@ impl Arm for FrankaArm {
     async fn disconnect(&mut self) -> Result<()> {
         let stopped = self.finish_motion().await;
         if let Some(mut link) = self.link.take() {
+            self.last_session = Some(link.shared.clone());
             let _ = link.requests.send(Request::Shutdown);
             if let Some(t) = link.thread.take() {
                 let _ = tokio::task::spawn_blocking(move || t.join()).await;

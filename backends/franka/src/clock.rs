@@ -154,7 +154,8 @@ mod tests {
         assert_eq!(clock.now(), Timestamp::from_nanos(2_000_000));
 
         let c3 = clock.clone();
-        let sleeper = tokio::spawn(async move { c3.sleep_until(Timestamp::from_nanos(u64::MAX)).await });
+        let sleeper =
+            tokio::spawn(async move { c3.sleep_until(Timestamp::from_nanos(u64::MAX)).await });
         tokio::task::yield_now().await;
         core.end_session();
         sleeper.await.unwrap();

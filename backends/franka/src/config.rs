@@ -154,6 +154,14 @@ impl FrankaConfig {
         Ok(())
     }
 
+    /// How many 1 ms periods an execution loop on [`FrankaArm::clock`](crate::FrankaArm::clock)
+    /// may fall behind the robot before it must stop (its `deadline_tolerance_periods`): the
+    /// set-point pipeline's depth less 5 cycles, so the loop notices before the 1 kHz thread
+    /// runs out of set-points.
+    pub fn loop_deadline_tolerance_periods(&self) -> f64 {
+        f64::from(self.setpoint_lead_ms.saturating_sub(5).max(1))
+    }
+
     /// `host:port`, with the FCI port added when the address has none.
     pub fn socket_address(&self) -> String {
         with_default_port(&self.address, franka::wire::ROBOT_COMMAND_PORT)
@@ -184,7 +192,10 @@ mod tests {
 
     #[test]
     fn the_checked_in_rig_file_parses() {
-        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../examples/rigs/fr3-franka-hand.toml");
+        let path = concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../../examples/rigs/fr3-franka-hand.toml"
+        );
         let rig = fastumi_sdk::RigConfig::load(std::path::Path::new(path)).unwrap();
         let c = FrankaConfig::from_rig(&rig).unwrap();
         assert_eq!(c.realtime, Realtime::Enforce);

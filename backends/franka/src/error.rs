@@ -63,12 +63,31 @@ pub enum FrankaArmError {
     },
     /// The execution loop did not deliver the set-point for a robot cycle in time, so the
     /// streaming thread brought the arm to rest on its own.
-    #[error("set-point for robot time {robot_ms} ms was not there when the robot asked for it (pipeline {lead_ms} ms deep); the arm was braked to rest")]
+    #[error(
+        "set-point for robot time {robot_ms} ms was not there when the robot asked for it (pipeline {lead_ms} ms deep); the arm was braked to rest"
+    )]
     Underrun {
         /// The robot time of the missing set-point.
         robot_ms: u64,
         /// The configured `setpoint_lead_ms`.
         lead_ms: u32,
+    },
+    /// A set-point would have broken a joint limit (finite differences over robot time, as
+    /// Franka checks them); it was not sent, and the arm was braked to rest.
+    #[error(
+        "set-point for robot time {robot_ms} ms: joint {joint} {what} {value:.4} exceeds its limit {limit:.4}; not sent, the arm was braked to rest"
+    )]
+    LimitExceeded {
+        /// The robot time of the set-point.
+        robot_ms: u64,
+        /// Joint number, from 1.
+        joint: usize,
+        /// `velocity (rad/s)`, `acceleration (rad/s^2)` or `jerk (rad/s^3)`.
+        what: &'static str,
+        /// The value it would have had.
+        value: f64,
+        /// The limit.
+        limit: f64,
     },
     /// Real-time scheduling was required and is not available.
     #[error("Franka real-time scheduling: {0} (set realtime = \"ignore\" only for a simulator)")]
@@ -141,14 +160,13 @@ impl FrankaArmError {
             FrankaArmError::Control { .. } | FrankaArmError::Reflex { .. } => {
                 ErrorKind::DeviceFault
             }
-            FrankaArmError::Network { .. } | FrankaArmError::WorkerGone(_) => {
-                ErrorKind::Connection
-            }
+            FrankaArmError::Network { .. } | FrankaArmError::WorkerGone(_) => ErrorKind::Connection,
             FrankaArmError::Protocol { .. } | FrankaArmError::Version(_) => ErrorKind::Protocol,
             FrankaArmError::LateState { .. } | FrankaArmError::Underrun { .. } => {
                 ErrorKind::Timeout
             }
             FrankaArmError::Realtime(_) => ErrorKind::Config,
+            FrankaArmError::LimitExceeded { .. } => ErrorKind::OutOfLimit,
             FrankaArmError::Command { .. } => ErrorKind::DeviceFault,
             FrankaArmError::InvalidOperation { .. } => ErrorKind::NotEnabled,
             FrankaArmError::InvalidArgument { .. } => ErrorKind::InvalidData,
@@ -216,7 +234,8 @@ mod tests {
             "libfranka: Move command aborted: motion aborted by reflex! [\"joint_motion_generator_velocity_discontinuity\"]",
         );
         c.move_status = Some(MoveStatus::ReflexAborted);
-        let idx = franka::Errors::index_of("joint_motion_generator_velocity_discontinuity").unwrap();
+        let idx =
+            franka::Errors::index_of("joint_motion_generator_velocity_discontinuity").unwrap();
         c.last_motion_errors.0[idx] = true;
         let e: Error = FrankaArmError::from_franka("streaming", FrankaError::Control(c)).into();
         assert_eq!(e.kind(), ErrorKind::DeviceFault);

@@ -118,12 +118,9 @@ impl FrankaSim {
     pub fn start(options: &FrankaSimOptions) -> Result<Self> {
         let port = free_port()?;
         let gripper_port = free_port()?;
-        let log = std::env::temp_dir().join(format!(
-            "franka-sim-{}-{port}.log",
-            std::process::id()
-        ));
-        let log_file =
-            std::fs::File::create(&log).map_err(|e| Error::io("creating", &log, e))?;
+        let log =
+            std::env::temp_dir().join(format!("franka-sim-{}-{port}.log", std::process::id()));
+        let log_file = std::fs::File::create(&log).map_err(|e| Error::io("creating", &log, e))?;
         let log_err = log_file
             .try_clone()
             .map_err(|e| Error::io("opening", &log, e))?;
@@ -168,7 +165,10 @@ impl FrankaSim {
     fn exited(&mut self) -> Option<String> {
         let child = self.child.as_mut()?;
         match child.try_wait() {
-            Ok(Some(status)) => Some(format!("franka-sim exited ({status}); log:\n{}", self.log())),
+            Ok(Some(status)) => Some(format!(
+                "franka-sim exited ({status}); log:\n{}",
+                self.log()
+            )),
             _ => None,
         }
     }
@@ -176,7 +176,10 @@ impl FrankaSim {
     fn wait_ready(&mut self, timeout: Duration) -> Result<()> {
         let t0 = Instant::now();
         // First the server's own word that physics is up and it accepts clients...
-        while !self.log().contains("Server ready for new client connection") {
+        while !self
+            .log()
+            .contains("Server ready for new client connection")
+        {
             if let Some(why) = self.exited() {
                 return Err(Error::config("franka-sim", why));
             }
@@ -197,7 +200,9 @@ impl FrankaSim {
                 .and_then(|robot| robot.read_once().map(|_| ()));
             let _ = tx.send(r);
         });
-        let left = timeout.saturating_sub(t0.elapsed()).max(Duration::from_secs(5));
+        let left = timeout
+            .saturating_sub(t0.elapsed())
+            .max(Duration::from_secs(5));
         match rx.recv_timeout(left) {
             Ok(Ok(())) => Ok(()),
             Ok(Err(e)) => Err(Error::Connection {

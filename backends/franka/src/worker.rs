@@ -61,7 +61,12 @@ impl FrankaState {
             o_t_ee: s.O_T_EE,
             robot_ms: s.time.as_millis(),
             mode: s.robot_mode,
-            current_errors: s.current_errors.names().into_iter().map(String::from).collect(),
+            current_errors: s
+                .current_errors
+                .names()
+                .into_iter()
+                .map(String::from)
+                .collect(),
             success_rate: s.control_command_success_rate,
             received: Instant::now(),
         }
@@ -282,7 +287,10 @@ impl History {
 
     fn velocity_acceleration(&self) -> ([f64; DOF], [f64; DOF]) {
         let dt = |a: u64, b: u64| (b.saturating_sub(a).max(1)) as f64 * 1e-3;
-        let (dt1, dt2) = (dt(self.t_ms[0], self.t_ms[1]), dt(self.t_ms[1], self.t_ms[2]));
+        let (dt1, dt2) = (
+            dt(self.t_ms[0], self.t_ms[1]),
+            dt(self.t_ms[1], self.t_ms[2]),
+        );
         let mut v = [0.0; DOF];
         let mut a = [0.0; DOF];
         for j in 0..DOF {
@@ -292,6 +300,36 @@ impl History {
             a[j] = (v2 - v1) / (0.5 * (dt1 + dt2));
         }
         (v, a)
+    }
+
+    /// The first limit `next` (for robot time `t_ms`) would break, by finite differences
+    /// with the last three commands: `(joint, what, value, limit)`.
+    fn violation(
+        &self,
+        next: &[f64; DOF],
+        t_ms: u64,
+        limits: &[JointLimits],
+    ) -> Option<(usize, &'static str, f64, f64)> {
+        let mut h = self.clone();
+        h.push(*next, t_ms);
+        let (v, a) = h.velocity_acceleration();
+        let (_, a_prev) = self.velocity_acceleration();
+        let dt = (t_ms.saturating_sub(self.t_ms[2]).max(1)) as f64 * 1e-3;
+        // Tolerance for rounding, the same as the SDK's rate monitor.
+        let tol = 1.0 + 1e-6;
+        for (j, l) in limits.iter().enumerate().take(DOF) {
+            let jerk = (a[j] - a_prev[j]) / dt;
+            for (what, value, limit) in [
+                ("velocity (rad/s)", v[j], l.velocity),
+                ("acceleration (rad/s^2)", a[j], l.acceleration),
+                ("jerk (rad/s^3)", jerk, l.jerk),
+            ] {
+                if value.is_nan() || value.abs() > limit * tol {
+                    return Some((j + 1, what, value, limit));
+                }
+            }
+        }
+        None
     }
 
     /// Not moving: holding this position is continuous.
@@ -389,8 +427,7 @@ pub(crate) fn run(
         loop {
             match requests.try_recv() {
                 Ok(Request::Start { controller, reply }) => {
-                    let outcome =
-                        stream(&robot, &shared, &requests, controller, reply, &settings);
+                    let outcome = stream(&robot, &shared, &requests, controller, reply, &settings);
                     shared.streaming.store(false, Ordering::Release);
                     shared.clear_setpoints();
                     match outcome {
@@ -475,7 +512,7 @@ impl Blend {
         let mut refusal = None;
         for j in 0..DOF {
             offset[j] = reference[j] - first[j];
-            if !(offset[j].abs() <= Self::MAX_OFFSET_RAD) && refusal.is_none() {
+            if (offset[j].is_nan() || offset[j].abs() > Self::MAX_OFFSET_RAD) && refusal.is_none() {
                 refusal = Some(FrankaArmError::InvalidArgument {
                     op: "the first set-point",
                     message: format!(
@@ -500,8 +537,8 @@ impl Blend {
         let tau = (now_ms.saturating_sub(self.start_ms) as f64 / Self::DURATION_MS as f64).min(1.0);
         let s = tau * tau * tau * (10.0 - 15.0 * tau + 6.0 * tau * tau);
         let mut out = q;
-        for j in 0..DOF {
-            out[j] += self.offset[j] * (1.0 - s);
+        for (o, e) in out.iter_mut().zip(self.offset) {
+            *o += e * (1.0 - s);
         }
         out
     }
@@ -578,11 +615,26 @@ fn stream(
                 Some(q) => {
                     lock(&shared.stats).setpoints_sent += 1;
                     let b = blend.get_or_insert_with(|| Blend::new(history.last(), q, now_ms));
-                    if let Some(e) = b.refusal.take() {
-                        shared.set_fault(e);
-                        brake.insert(Brake::new(&history, &settings.limits)).step(history.last())
-                    } else {
-                        b.apply(q, now_ms)
+                    let refusal = b.refusal.take().or_else(|| {
+                        let next = b.apply(q, now_ms);
+                        history.violation(&next, now_ms, &settings.limits).map(
+                            |(joint, what, value, limit)| FrankaArmError::LimitExceeded {
+                                robot_ms: now_ms,
+                                joint,
+                                what,
+                                value,
+                                limit,
+                            },
+                        )
+                    });
+                    match refusal {
+                        Some(e) => {
+                            shared.set_fault(e);
+                            brake
+                                .insert(Brake::new(&history, &settings.limits))
+                                .step(history.last())
+                        }
+                        None => b.apply(q, now_ms),
                     }
                 }
                 None if history.is_at_rest() => history.last(),
@@ -597,8 +649,8 @@ fn stream(
                 }
             },
         };
-        let finishing = (stop_reply.is_some() || shutting_down)
-            && brake.as_ref().is_some_and(Brake::is_done);
+        let finishing =
+            (stop_reply.is_some() || shutting_down) && brake.as_ref().is_some_and(Brake::is_done);
         let result = if finishing {
             motion.write_once(&franka::motion_finished(JointPositions::new(command)), None)
         } else {

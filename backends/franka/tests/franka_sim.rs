@@ -8,7 +8,6 @@
 
 #![allow(clippy::unwrap_used)]
 
-use std::sync::Mutex;
 use std::time::Duration;
 
 use fastumi_franka::sim::{FrankaSim, FrankaSimOptions, python_or_skip};
@@ -21,7 +20,7 @@ use fastumi_sdk::testing::Patience;
 use fastumi_sdk::{Arm, ArmModel, Clock, ErrorKind, GripperProfile, MonotonicClock, Pose};
 use nalgebra::{Translation3, UnitQuaternion};
 
-static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
+static ONE_AT_A_TIME: tokio::sync::Mutex<()> = tokio::sync::Mutex::const_new(());
 
 /// franka-sim's hard-coded start pose.
 const SIM_START: [f64; 7] = [0.0, 0.0, 0.0, -1.57, 0.0, 1.57, 0.785];
@@ -34,7 +33,8 @@ fn start_sim(test: &str, enforce_motion_limits: bool) -> Option<FrankaSim> {
 }
 
 async fn connected(sim: &FrankaSim) -> FrankaArm {
-    let mut arm = FrankaArm::new(FrankaConfig::simulator(&sim.robot_address), franka_fr3()).unwrap();
+    let mut arm =
+        FrankaArm::new(FrankaConfig::simulator(&sim.robot_address), franka_fr3()).unwrap();
     arm.connect().await.unwrap();
     arm
 }
@@ -44,6 +44,7 @@ async fn connected(sim: &FrankaSim) -> FrankaArm {
 fn check_commands(log: &[(u64, [f64; 7])], model: &ArmModel) -> [f64; 3] {
     assert!(log.len() > 3, "only {} commands", log.len());
     let mut worst = [0.0f64; 3];
+    let mut at = [(0u64, 0usize); 3];
     let mut v_prev: Option<[f64; 7]> = None;
     let mut a_prev: Option<[f64; 7]> = None;
     for w in log.windows(2) {
@@ -63,13 +64,19 @@ fn check_commands(log: &[(u64, [f64; 7])], model: &ArmModel) -> [f64; 3] {
                 l.position_min,
                 l.position_max
             );
+            let mut note = |k: usize, x: f64| {
+                if x > worst[k] {
+                    worst[k] = x;
+                    at[k] = (t1, j + 1);
+                }
+            };
             v[j] = (q1[j] - q0[j]) / dt;
-            worst[0] = worst[0].max(v[j].abs() / l.velocity);
+            note(0, v[j].abs() / l.velocity);
             if let Some(vp) = v_prev {
                 a[j] = (v[j] - vp[j]) / dt;
-                worst[1] = worst[1].max(a[j].abs() / l.acceleration);
+                note(1, a[j].abs() / l.acceleration);
                 if let Some(ap) = a_prev {
-                    worst[2] = worst[2].max(((a[j] - ap[j]) / dt).abs() / l.jerk);
+                    note(2, ((a[j] - ap[j]) / dt).abs() / l.jerk);
                 }
             }
         }
@@ -83,8 +90,27 @@ fn check_commands(log: &[(u64, [f64; 7])], model: &ArmModel) -> [f64; 3] {
             a_prev = None;
         }
     }
-    for (what, w) in ["velocity", "acceleration", "jerk"].iter().zip(worst) {
-        assert!(w <= 1.0, "commanded {what} reached {w:.3} of its limit");
+    let start = log[0].0;
+    if std::env::var_os("FRANKA_DEBUG_LOG").is_some() {
+        for (t, q) in log.iter().take(70).skip(55) {
+            eprintln!(
+                "{} {:?}",
+                t - start,
+                q.iter().map(|v| v - log[0].1[0] * 0.0).collect::<Vec<_>>()
+            );
+        }
+    }
+    for ((what, w), (t, j)) in ["velocity", "acceleration", "jerk"]
+        .iter()
+        .zip(worst)
+        .zip(at)
+    {
+        // The SDK's own monitor allows 1e-6 of rounding; so does this check.
+        assert!(
+            w <= 1.0 + 1e-6,
+            "commanded {what} of joint {j} reached {w:.7} of its limit at {} ms into the session",
+            t - start
+        );
     }
     worst
 }
@@ -103,11 +129,12 @@ async fn wait_at_rest(arm: &mut FrankaArm, what: &str) {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn connects_reads_the_state_and_refuses_motion_before_enable() {
-    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
+    let _one = ONE_AT_A_TIME.lock().await;
     let Some(sim) = start_sim("franka-sim connect", false) else {
         return;
     };
-    let mut arm = FrankaArm::new(FrankaConfig::simulator(&sim.robot_address), franka_fr3()).unwrap();
+    let mut arm =
+        FrankaArm::new(FrankaConfig::simulator(&sim.robot_address), franka_fr3()).unwrap();
     let e = arm.joint_state().await.unwrap_err();
     assert_eq!(e.kind(), ErrorKind::NotEnabled);
     arm.connect().await.unwrap();
@@ -134,7 +161,7 @@ async fn connects_reads_the_state_and_refuses_motion_before_enable() {
 /// turns into joints by IK. The loop approaches the first pose from the simulator's start.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn an_fr3_episode_replays_through_the_execution_loop_within_every_limit() {
-    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
+    let _one = ONE_AT_A_TIME.lock().await;
     let Some(sim) = start_sim("franka-sim replay", false) else {
         return;
     };
@@ -151,13 +178,22 @@ async fn an_fr3_episode_replays_through_the_execution_loop_within_every_limit() 
         UnitQuaternion::from_euler_angles(std::f64::consts::PI, 0.0, 0.0),
     );
     let rate_hz = 30.0;
-    let corners = [(0.0, 0.0), (0.04, 0.0), (0.04, 0.04), (0.0, 0.04), (0.0, 0.0)];
+    let corners = [
+        (0.0, 0.0),
+        (0.04, 0.0),
+        (0.04, 0.04),
+        (0.0, 0.04),
+        (0.0, 0.0),
+    ];
     let per_side = 30;
     let mut poses = Vec::new();
     for w in corners.windows(2) {
         for k in 0..per_side {
             let s = k as f64 / per_side as f64;
-            let (x, y) = (w[0].0 + (w[1].0 - w[0].0) * s, w[0].1 + (w[1].1 - w[0].1) * s);
+            let (x, y) = (
+                w[0].0 + (w[1].0 - w[0].0) * s,
+                w[0].1 + (w[1].1 - w[0].1) * s,
+            );
             poses.push(Translation3::new(x, y, 0.0) * start);
         }
     }
@@ -176,8 +212,8 @@ async fn an_fr3_episode_replays_through_the_execution_loop_within_every_limit() 
     let clock = arm.clock();
     let mut config = ExecutionConfig::default();
     // The loop may fall behind the robot by up to the set-point pipeline, less a margin.
-    config.safety.deadline_tolerance_periods =
-        f64::from(arm.config().setpoint_lead_ms.saturating_sub(10));
+    config.safety.deadline_tolerance_periods = arm.config().loop_deadline_tolerance_periods();
+    config.limit_fraction = fastumi_franka::RECOMMENDED_LIMIT_FRACTION;
     config.record_trace = true;
     let mut exec = Executor::new(kin, config)
         .unwrap()
@@ -198,7 +234,11 @@ async fn an_fr3_episode_replays_through_the_execution_loop_within_every_limit() 
     assert!(report.duration_s > 4.0, "{}", report.duration_s);
     let stats = arm.stats();
     assert_eq!(stats.underruns, 0, "{stats:?}");
-    assert!(stats.setpoints_sent as f64 >= 0.95 * report.cycles as f64, "{stats:?} vs {} cycles", report.cycles);
+    assert!(
+        stats.setpoints_sent as f64 >= 0.95 * report.cycles as f64,
+        "{stats:?} vs {} cycles",
+        report.cycles
+    );
     let worst = check_commands(&arm.command_log(), &model);
     eprintln!(
         "replay: {} cycles, {:.2} s robot time, worst v/a/j {:.3}/{:.3}/{:.3} of the limits, {stats:?}",
@@ -228,7 +268,7 @@ async fn stream_cosine(arm: &mut FrankaArm, from: &[f64], robot_ms: u64) {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn stop_mid_motion_brakes_to_rest_within_the_limits() {
-    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
+    let _one = ONE_AT_A_TIME.lock().await;
     let Some(sim) = start_sim("franka-sim stop", false) else {
         return;
     };
@@ -249,42 +289,61 @@ async fn stop_mid_motion_brakes_to_rest_within_the_limits() {
     assert!(moving);
     let last = log.last().unwrap().1;
     let before = log[log.len() - 2].1;
-    assert!((last[3] - before[3]).abs() < 1e-6, "still moving at the end: {before:?} {last:?}");
-    eprintln!("stop: worst v/a/j {:.3}/{:.3}/{:.3}", worst[0], worst[1], worst[2]);
+    assert!(
+        (last[3] - before[3]).abs() < 1e-6,
+        "still moving at the end: {before:?} {last:?}"
+    );
+    eprintln!(
+        "stop: worst v/a/j {:.3}/{:.3}/{:.3}",
+        worst[0], worst[1], worst[2]
+    );
     // A stopped arm enables again.
     arm.enable().await.unwrap();
     arm.disconnect().await.unwrap();
 }
 
+/// The FR3 lowers each joint's velocity limit near the ends of its range (Franka's
+/// position-based velocity limits), a bound the SDK's model does not carry: driving joint 6
+/// toward its lower end at 1 rad/s, smoothly and inside every limit the model knows, makes
+/// franka-sim (with motion limits enforced) abort the motion with a reflex.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_provoked_reflex_is_a_device_fault_and_recovery_is_an_explicit_call() {
-    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
+    let _one = ONE_AT_A_TIME.lock().await;
     let Some(sim) = start_sim("franka-sim reflex", true) else {
         return;
     };
     let mut arm = connected(&sim).await;
     arm.enable().await.unwrap();
-    let q = arm.joint_state().await.unwrap().value.positions;
+    let from = arm.joint_state().await.unwrap().value.positions;
     let clock = arm.clock();
-    // Start where the arm is, then jump joint 4 by 0.3 rad in one cycle: a velocity
-    // discontinuity no execution loop would send, and the reflex franka-sim enforces.
-    for _ in 0..20 {
-        arm.servo_joints(&q).await.unwrap();
-    }
-    let mut jumped = q.clone();
-    jumped[3] += 0.3;
-    let mut p = Patience::new("the reflex", Duration::from_secs(20));
+    let t0 = clock.now();
+    let (v_max, ramp_s) = (1.0, 1.0);
+    let mut travelled = 0.0;
+    let mut k = 0u64;
     let e = loop {
-        match arm.servo_joints(&jumped).await {
-            Err(e) => break e,
-            Ok(()) => {
-                clock.sleep(Duration::from_millis(1)).await;
-                p.tick().await.unwrap();
-            }
+        clock.sleep_until(t0 + Duration::from_millis(k)).await;
+        let t = k as f64 * 1e-3;
+        let v = if t < ramp_s {
+            v_max * 0.5 * (1.0 - (std::f64::consts::PI * t / ramp_s).cos())
+        } else {
+            v_max
+        };
+        travelled += v * 1e-3;
+        let mut q = from.clone();
+        q[5] -= travelled;
+        assert!(
+            q[5] > 0.56,
+            "no reflex before joint 6 reached {:.3} rad",
+            q[5]
+        );
+        if let Err(e) = arm.servo_joints(&q).await {
+            break e;
         }
+        k += 1;
     };
     assert_eq!(e.kind(), ErrorKind::DeviceFault, "{e}");
-    assert!(e.to_string().contains("discontinuity") || e.to_string().contains("reflex"), "{e}");
+    assert!(e.to_string().contains("reflex"), "{e}");
+    eprintln!("reflex after {k} ms: {e}");
     // Nothing recovers on its own: enabling again is refused until recover().
     arm.stop().await.unwrap();
     let e = arm.enable().await.unwrap_err();
@@ -302,7 +361,7 @@ async fn a_provoked_reflex_is_a_device_fault_and_recovery_is_an_explicit_call() 
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_simulator_that_dies_mid_motion_is_a_lost_connection() {
-    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
+    let _one = ONE_AT_A_TIME.lock().await;
     let Some(mut sim) = start_sim("franka-sim killed", false) else {
         return;
     };
