@@ -78,6 +78,9 @@ pub struct FrankaSimOptions {
     pub enforce_motion_limits: bool,
     /// Abort on a run of lost command cycles (`--enforce-comm-constraints`).
     pub enforce_comm_constraints: bool,
+    /// An object of this width (m) sits between the Hand's fingers, so a grasp at it
+    /// succeeds; `None`: an empty hand, every grasp closes on nothing.
+    pub gripper_object_width_m: Option<f64>,
     /// How long to wait for the server to answer.
     pub startup_timeout: Duration,
 }
@@ -89,6 +92,7 @@ impl FrankaSimOptions {
             python,
             enforce_motion_limits: false,
             enforce_comm_constraints: false,
+            gripper_object_width_m: None,
             startup_timeout: Duration::from_secs(90),
         }
     }
@@ -133,6 +137,9 @@ impl FrankaSim {
         }
         if options.enforce_comm_constraints {
             cmd.arg("--enforce-comm-constraints");
+        }
+        if let Some(w) = options.gripper_object_width_m {
+            cmd.arg(format!("--gripper-object-width={w}"));
         }
         if std::env::var_os("FR3_MJCF").is_none() {
             cmd.env("FR3_MJCF", fr3_mjcf());
