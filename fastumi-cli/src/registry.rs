@@ -50,6 +50,12 @@ pub fn backends() -> Vec<Backend> {
             description: "Universal Robots e-Series/CB3 over RTDE, servoj through a URScript program; simulator: fastumi sim ur",
         },
         Backend {
+            family: "arm",
+            name: "franka",
+            crate_name: "fastumi-franka",
+            description: "Franka Research 3 over FCI (franka-rs), 1 kHz joint-position streaming on the robot's clock; simulator: franka-sim (PyPI)",
+        },
+        Backend {
             family: "gripper",
             name: "sim",
             crate_name: "fastumi-sdk",
@@ -66,6 +72,12 @@ pub fn backends() -> Vec<Backend> {
             name: "xarm-gripper",
             crate_name: "fastumi-gripper-xarm",
             description: "UFactory xArm Gripper via the xArm controller's tool RS-485 (code 124), on the arm's connection",
+        },
+        Backend {
+            family: "gripper",
+            name: "franka-hand",
+            crate_name: "fastumi-franka-hand",
+            description: "Franka Hand over its FCI gripper port (franka-rs): homing, move, grasp with force",
         },
     ]
 }

@@ -124,6 +124,18 @@ impl FrankaArm {
         self.session().map(|s| s.commands()).unwrap_or_default()
     }
 
+    /// Per streamed robot cycle of the current (or last) session, the 1 kHz thread's time
+    /// from a state's arrival to its command's dispatch (µs).
+    pub fn cycle_compute_us(&self) -> Vec<f32> {
+        self.session().map(|s| s.cycle_us()).unwrap_or_default()
+    }
+
+    /// Wall-clock gaps between consecutive states while streaming (ms), current or last
+    /// session.
+    pub fn state_gaps_ms(&self) -> Vec<f32> {
+        self.session().map(|s| s.state_gaps_ms()).unwrap_or_default()
+    }
+
     /// Runs Franka's automatic error recovery (after a reflex), and clears the fault this
     /// backend recorded. Never called by the backend itself. Needs a connected arm that is
     /// not enabled (`stop` or `disable` first).

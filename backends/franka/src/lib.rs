@@ -2,6 +2,7 @@
 #![warn(missing_docs)]
 
 mod arm;
+pub mod bench;
 pub mod clock;
 pub mod config;
 pub mod error;

@@ -134,6 +134,11 @@ pub(crate) struct Shared {
     alive: AtomicBool,
     /// Every command written, with its robot time, up to [`COMMAND_LOG_CAP`] entries.
     commands: Mutex<Vec<(u64, [f64; DOF])>>,
+    /// Per streamed cycle, the time from the state's arrival to the command's dispatch (µs),
+    /// up to [`COMMAND_LOG_CAP`] entries.
+    cycle_us: Mutex<Vec<f32>>,
+    /// Wall-clock gaps between streamed states (ms), capped like the others.
+    gaps_ms: Mutex<Vec<f32>>,
     pub(crate) clock: Arc<ClockCore>,
 }
 
@@ -154,6 +159,8 @@ impl Shared {
             streaming: AtomicBool::new(false),
             alive: AtomicBool::new(true),
             commands: Mutex::new(Vec::new()),
+            cycle_us: Mutex::new(Vec::new()),
+            gaps_ms: Mutex::new(Vec::new()),
             clock,
         })
     }
@@ -178,6 +185,21 @@ impl Shared {
 
     pub(crate) fn commands(&self) -> Vec<(u64, [f64; DOF])> {
         lock(&self.commands).clone()
+    }
+
+    pub(crate) fn state_gaps_ms(&self) -> Vec<f32> {
+        lock(&self.gaps_ms).clone()
+    }
+
+    pub(crate) fn cycle_us(&self) -> Vec<f32> {
+        lock(&self.cycle_us).clone()
+    }
+
+    fn log_cycle(&self, since: Instant) {
+        let mut c = lock(&self.cycle_us);
+        if c.len() < COMMAND_LOG_CAP {
+            c.push(since.elapsed().as_secs_f32() * 1e6);
+        }
     }
 
     fn log_command(&self, robot_ms: u64, q: [f64; DOF]) {
@@ -224,9 +246,14 @@ impl Shared {
         if let Some(prev) = lock(&self.latest).as_ref() {
             let gap_ms = snap.robot_ms.saturating_sub(prev.robot_ms);
             st.lost_states += gap_ms.saturating_sub(1);
-            st.max_state_gap_s = st
-                .max_state_gap_s
-                .max(snap.received.duration_since(prev.received).as_secs_f64());
+            let gap_s = snap.received.duration_since(prev.received).as_secs_f64();
+            st.max_state_gap_s = st.max_state_gap_s.max(gap_s);
+            if streaming {
+                let mut g = lock(&self.gaps_ms);
+                if g.len() < COMMAND_LOG_CAP {
+                    g.push((gap_s * 1e3) as f32);
+                }
+            }
         }
         st.states += 1;
         if streaming {
@@ -576,6 +603,7 @@ fn stream(
     let _ = started.send(Ok(()));
     let mut history = History::at_rest(state.q_d, state.time.as_millis());
     let mut blend: Option<Blend> = None;
+    let mut arrived = Instant::now();
     let mut brake: Option<Brake> = None;
     let mut stop_reply: Option<oneshot::Sender<Result<(), FrankaArmError>>> = None;
     let mut shutting_down = false;
@@ -656,6 +684,7 @@ fn stream(
         } else {
             motion.write_once(&JointPositions::new(command), None)
         };
+        shared.log_cycle(arrived);
         lock(&shared.stats).commands += 1;
         shared.log_command(now_ms, command);
         if let Err(e) = result {
@@ -677,7 +706,10 @@ fn stream(
         }
         history.push(command, now_ms);
         state = match motion.read_once() {
-            Ok((s, _)) => s,
+            Ok((s, _)) => {
+                arrived = Instant::now();
+                s
+            }
             Err(e) => {
                 let e = FrankaArmError::from_franka(op, e);
                 if let Some(reply) = stop_reply.take() {

@@ -2,6 +2,7 @@
 
 pub mod bench;
 pub mod bench_arm;
+pub mod bench_franka;
 pub mod bench_ur;
 pub mod bench_xarm;
 pub mod calibrate_width;
@@ -16,6 +17,7 @@ pub mod ik;
 pub mod inspect;
 pub mod record;
 pub mod replay;
+pub mod replay_franka;
 pub mod sim;
 pub mod sim_robotiq;
 pub mod sim_ur;

@@ -37,6 +37,20 @@ pub struct Args {
     /// Print JSON instead of tables.
     #[arg(long)]
     json: bool,
+    /// The arm that executes it: `sim` (the simulated twin, faster than real time) or
+    /// `franka` (a Franka FR3 at `--address`, or franka-sim there; see replay_franka.rs).
+    #[arg(long, default_value = "sim")]
+    pub(crate) arm: String,
+    /// The arm's address (`--arm franka`: the FCI address, `host[:port]`).
+    #[arg(long)]
+    pub(crate) address: Option<String>,
+    /// Real-time scheduling for `--arm franka`: `enforce` (hardware) or `ignore` (franka-sim).
+    #[arg(long, default_value = "enforce")]
+    pub(crate) realtime: String,
+    /// With `--arm franka`: drive the Franka Hand at this address (`host[:port]`) instead
+    /// of the simulated gripper.
+    #[arg(long)]
+    pub(crate) hand_address: Option<String>,
 }
 
 #[derive(Serialize)]
@@ -179,8 +193,25 @@ pub fn print_report(report: &ReplayReport) {
     );
 }
 
-/// Replays the episode on the simulated arm and prints the figures.
+/// Replays the episode on the simulated arm (or, with `--arm franka`, on a Franka) and
+/// prints the figures.
 pub fn run(args: Args) -> CmdResult {
+    match args.arm.as_str() {
+        "sim" => {}
+        "franka" => {
+            return super::replay_franka::run(
+                &args,
+                &args.episode,
+                &args.robot,
+                &args.gripper,
+                args.rig.as_deref(),
+                args.json,
+            );
+        }
+        other => {
+            return Err(format!("--arm {other:?}: expected sim or franka").into());
+        }
+    }
     let model = model_by_name(&args.robot)?;
     let profile = profile_by_name(&args.gripper)?;
     let mut opts = EpisodeReplayOptions::new(model, profile);
