@@ -133,7 +133,9 @@ impl FrankaArm {
     /// Wall-clock gaps between consecutive states while streaming (ms), current or last
     /// session.
     pub fn state_gaps_ms(&self) -> Vec<f32> {
-        self.session().map(|s| s.state_gaps_ms()).unwrap_or_default()
+        self.session()
+            .map(|s| s.state_gaps_ms())
+            .unwrap_or_default()
     }
 
     /// Runs Franka's automatic error recovery (after a reflex), and clears the fault this

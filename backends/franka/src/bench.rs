@@ -5,7 +5,7 @@
 //!    time: how many states the simulator delivers, how many robot cycles it skips, and the
 //!    wall-clock gaps between states. Anything the streaming run loses beyond this is ours.
 //! 2. **Streaming**: `FrankaArm` enabled, one set-point per robot millisecond from a loop on
-//!    the robot's clock (a cosine on joint 4, 0.05 rad, 0.5 Hz): the 1 kHz thread's cycle
+//!    the robot's clock ([`smooth_wave`] on joint 4): the 1 kHz thread's cycle
 //!    compute (state arrival to command sent), lost states, underruns, and Franka's
 //!    `control_command_success_rate` as the simulator reports it.
 
@@ -149,6 +149,14 @@ fn baseline(address: &str, seconds: f64) -> Result<Phase> {
     })
 }
 
+/// Joint 4's excursion at `t` (s): `A (1 - cos wt)^2`, 0.5 Hz, up to 0.1 rad. It starts and
+/// ends each period at rest with zero acceleration, so the stream can stop after any whole
+/// period without a jump (peak 0.2 rad/s, 0.75 rad/s^2).
+pub fn smooth_wave(t: f64) -> f64 {
+    let c = 1.0 - (std::f64::consts::TAU * 0.5 * t).cos();
+    0.025 * c * c
+}
+
 async fn streaming(address: &str, model: ArmModel, seconds: f64) -> Result<Phase> {
     let mut arm = FrankaArm::new(FrankaConfig::simulator(address), model)?;
     arm.connect().await?;
@@ -157,20 +165,23 @@ async fn streaming(address: &str, model: ArmModel, seconds: f64) -> Result<Phase
     let clock = arm.clock();
     let t0 = clock.now();
     let wall0 = Instant::now();
-    let cycles = (seconds * 1e3).round() as u64;
+    // Whole periods of the wave (2 s), so the stream ends at rest.
+    let cycles = ((seconds / 2.0).ceil() * 2000.0) as u64;
     let mut servo_us = Vec::with_capacity(cycles as usize);
     for k in 0..cycles {
         clock.sleep_until(t0 + Duration::from_millis(k)).await;
         let t = k as f64 * 1e-3;
         let mut q = from.clone();
-        q[3] += 0.05 * (1.0 - (std::f64::consts::TAU * 0.5 * t).cos());
+        q[3] += smooth_wave(t);
         let call = Instant::now();
         arm.servo_joints(&q).await?;
         servo_us.push(call.elapsed().as_secs_f64() * 1e6);
     }
     // Let the pipeline drain before stopping, so every set-point was sent.
     clock
-        .sleep(Duration::from_millis(u64::from(arm.config().setpoint_lead_ms) + 5))
+        .sleep(Duration::from_millis(
+            u64::from(arm.config().setpoint_lead_ms) + 5,
+        ))
         .await;
     let wall_s = wall0.elapsed().as_secs_f64();
     let robot_s = clock.now().saturating_since(t0).as_secs_f64();

@@ -359,10 +359,16 @@ impl History {
         None
     }
 
-    /// Not moving: holding this position is continuous.
-    fn is_at_rest(&self) -> bool {
+    /// Holding the last position is as good as continuous: the step to zero velocity it
+    /// implies needs at most 1 % of each joint's acceleration and jerk limits.
+    fn is_at_rest(&self, limits: &[JointLimits]) -> bool {
         let (v, a) = self.velocity_acceleration();
-        v.iter().chain(a.iter()).all(|x| x.abs() < 1e-6)
+        let dt = 1e-3;
+        limits.iter().enumerate().take(DOF).all(|(j, l)| {
+            let accel = v[j] / dt;
+            let jerk = (accel + a[j]) / dt;
+            accel.abs() <= 0.01 * l.acceleration && jerk.abs() <= 0.01 * l.jerk
+        })
     }
 }
 
@@ -665,7 +671,7 @@ fn stream(
                         None => b.apply(q, now_ms),
                     }
                 }
-                None if history.is_at_rest() => history.last(),
+                None if history.is_at_rest(&settings.limits) => history.last(),
                 None => {
                     lock(&shared.stats).underruns += 1;
                     shared.set_fault(FrankaArmError::Underrun {
@@ -755,19 +761,28 @@ mod tests {
         let mut prev = h.clone();
         let mut peaks = [0.0f64; 3];
         let mut steps = 0;
-        while !b.is_done() && steps < 5000 {
+        let mut holds = 0;
+        // Brake, then hold three cycles as the thread does: the stop into the hold counts.
+        while holds < 3 && steps < 5000 {
+            if b.is_done() {
+                holds += 1;
+            }
+            let (_, a_before) = prev.velocity_acceleration();
             let cmd = b.step(prev.last());
             prev.push(cmd, 111 + steps);
             let (v, a) = prev.velocity_acceleration();
             peaks[0] = peaks[0].max(v[0].abs());
             peaks[1] = peaks[1].max(a[0].abs());
+            peaks[2] = peaks[2].max(((a[0] - a_before[0]) / 1e-3).abs());
             steps += 1;
         }
         assert!(b.is_done(), "braking did not finish in 5 s");
-        assert!(prev.is_at_rest() || prev.velocity_acceleration().0[0].abs() < 1e-3);
+        assert!(prev.is_at_rest(&l), "not at rest after the holds");
         assert!(peaks[0] <= 2.62, "{peaks:?}");
-        // Finite differences of the sampled profile, one step into braking included.
-        assert!(peaks[1] <= 10.0 * 1.01, "{peaks:?}");
+        // Finite differences of the sampled profile, the step into braking and the hold
+        // included, as the robot sees them.
+        assert!(peaks[1] <= 10.0, "{peaks:?}");
+        assert!(peaks[2] <= 5000.0, "{peaks:?}");
         // 0.92 rad/s at 9 rad/s^2 and 4500 rad/s^3 stops in about 0.1 s.
         assert!(steps < 200, "{steps} steps");
     }
