@@ -5,6 +5,8 @@
 //! - [`handheld`]: record episodes from a rig file (`handheld_record`).
 //! - [`xarm6`]: replay an episode on an xArm 6 (`xarm6_replay`).
 //! - [`ur5e`]: replay an episode on a UR5e (`ur5e_replay`).
+//! - [`fr3`]: replay an episode on a Franka FR3 with the Franka Hand (`fr3_replay`), on the
+//!   robot's own clock; its arguments and loop settings are its own.
 //!
 //! This file holds what the two replay examples share: their arguments, the gripper choice
 //! (`--gripper xarm|robotiq|sim`) and its profile, the in-process Robotiq simulator, the
@@ -12,6 +14,7 @@
 
 #![warn(missing_docs)]
 
+pub mod fr3;
 pub mod handheld;
 pub mod ur5e;
 pub mod xarm6;

@@ -228,3 +228,26 @@ fn handheld_record_writes_episodes_from_a_rig_file() {
     assert_eq!(e.kind(), ErrorKind::Unsupported, "{e}");
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn fr3_replay_runs_with_the_franka_hand_on_franka_sim() {
+    if fastumi_franka::sim::python_or_skip("fr3_replay on franka-sim").is_none() {
+        return;
+    }
+    let args = fastumi_examples::fr3::Fr3Args {
+        seconds: 1.0,
+        ..Default::default()
+    };
+    let o = fastumi_examples::fr3::replay(&args).await.unwrap();
+    check(&o, "franka-hand");
+}
+
+#[test]
+fn fr3_arguments_parse_and_refuse_mistakes() {
+    use fastumi_examples::fr3::Fr3Args;
+    let a = Fr3Args::parse(["--gripper", "sim", "--host", "172.16.0.2"].map(String::from)).unwrap();
+    assert!(!a.hand);
+    assert_eq!(a.host.as_deref(), Some("172.16.0.2"));
+    assert!(Fr3Args::parse(["--gripper", "robotiq"].map(String::from)).is_err());
+    assert!(Fr3Args::parse(["--seconds", "0"].map(String::from)).is_err());
+}
