@@ -165,7 +165,8 @@ mod tests {
                 seen += 1;
             }
         }
-        assert_eq!(seen, 4);
+        // Every file on disk is shipped, and every shipped profile has its file.
+        assert_eq!(seen, BUILT_IN.len());
         let xarm = GripperProfile::by_name("xarm-gripper").unwrap();
         // The paper: about 1 cm over the stroke.
         let c = xarm.compensation;
