@@ -117,12 +117,8 @@ fn check_commands(log: &[(u64, [f64; 7])], model: &ArmModel) -> [f64; 3] {
 
 async fn wait_at_rest(arm: &mut FrankaArm, what: &str) {
     let mut p = Patience::new(what.to_string(), Duration::from_secs(20));
-    loop {
-        let js = arm.joint_state().await.unwrap();
-        let v = js.value.velocities.unwrap();
-        if v.iter().all(|x| x.abs() < 0.01) {
-            break;
-        }
+    // The newest state, also while a fault is reported (joint_state then fails).
+    while !arm.robot_state().unwrap().dq.iter().all(|x| x.abs() < 0.01) {
         p.tick().await.unwrap();
     }
 }
@@ -385,4 +381,65 @@ async fn a_simulator_that_dies_mid_motion_is_a_lost_connection() {
     // The clock stops sleeping once the link is gone.
     arm.clock().sleep(Duration::from_secs(3600)).await;
     let _ = arm.disconnect().await;
+}
+
+/// The 1 kHz thread's own guards: a loop that stops sending while the arm moves (an
+/// underrun) is braked to rest within the limits and told `Timeout`; a set-point over the
+/// model's limits is never sent (`OutOfLimit`), and the arm is braked instead.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn an_underrun_and_a_set_point_over_the_limits_are_braked_within_the_limits() {
+    let _one = ONE_AT_A_TIME.lock().await;
+    let Some(sim) = start_sim("franka-sim guards", false) else {
+        return;
+    };
+    let model = franka_fr3();
+    let mut arm = connected(&sim).await;
+    arm.enable().await.unwrap();
+    let from = arm.joint_state().await.unwrap().value.positions;
+    stream_cosine(&mut arm, &from, 400).await;
+    // The loop goes quiet mid-motion.
+    let mut p = Patience::new("the underrun", Duration::from_secs(20));
+    while arm.stats().underruns == 0 {
+        p.tick().await.unwrap();
+    }
+    let e = arm.servo_joints(&from).await.unwrap_err();
+    assert_eq!(e.kind(), ErrorKind::Timeout, "{e}");
+    assert!(e.to_string().contains("braked to rest"), "{e}");
+    wait_at_rest(&mut arm, "the arm at rest after the underrun").await;
+    check_commands(&arm.command_log(), &model);
+    arm.stop().await.unwrap();
+    arm.recover().await.unwrap();
+
+    arm.enable().await.unwrap();
+    let q = arm.joint_state().await.unwrap().value.positions;
+    for _ in 0..20 {
+        arm.servo_joints(&q).await.unwrap();
+    }
+    let mut jumped = q.clone();
+    jumped[3] += 0.3;
+    let clock = arm.clock();
+    let mut p = Patience::new("the refusal", Duration::from_secs(20));
+    let e = loop {
+        match arm.servo_joints(&jumped).await {
+            Err(e) => break e,
+            Ok(()) => {
+                clock.sleep(Duration::from_millis(1)).await;
+                p.tick().await.unwrap();
+            }
+        }
+    };
+    assert_eq!(e.kind(), ErrorKind::OutOfLimit, "{e}");
+    assert!(e.to_string().contains("joint 4 velocity"), "{e}");
+    let log = arm.command_log();
+    // Within a motion (consecutive robot cycles, a lost state allowed) no command stepped
+    // joint 4 by more than 1 mrad: the 0.3 rad jump was not sent. Between two motions the
+    // log jumps to the new motion's start (the robot's reference after recovery).
+    assert!(
+        log.windows(2)
+            .filter(|w| w[1].0 - w[0].0 <= 2)
+            .all(|w| (w[1].1[3] - w[0].1[3]).abs() < 1e-3),
+        "the jump was sent"
+    );
+    check_commands(&log, &model);
+    arm.disconnect().await.unwrap();
 }
