@@ -31,6 +31,8 @@ enum What {
     Mini(super::bench_mini::Args),
     /// V4L2 camera: conversion per frame and frames delivered from a recorded stream.
     Camera(super::bench_camera::Args),
+    /// The Franka backend's 1 kHz stream against franka-sim on loopback.
+    Franka(super::bench_franka::Args),
 }
 
 #[derive(Debug, clap::Args)]
@@ -64,6 +66,7 @@ pub fn run(args: Args) -> CmdResult {
         What::T265(a) => super::bench_t265::run(a),
         What::Mini(a) => super::bench_mini::run(a),
         What::Camera(a) => super::bench_camera::run(a),
+        What::Franka(a) => super::bench_franka::run(a),
     }
 }
 
