@@ -71,7 +71,7 @@ const BUILT_IN: [(&str, &str); 5] = [
     ),
     (
         "franka-hand",
-        include_str!("../../../grippers/profiles/franka-hand.toml"),
+        include_str!("../../../../grippers/profiles/franka-hand.toml"),
     ),
 ];
 
