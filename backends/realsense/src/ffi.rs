@@ -801,23 +801,33 @@ impl Session {
         // SAFETY: live sensor and its own pose profile (alive with `_profiles`); `frames` is
         // boxed (stable address) and outlives streaming: `Streaming` stops and closes the
         // sensor (after which no callback runs) before the box is dropped.
-        unsafe {
+        let started = unsafe {
             api.call("opening the pose stream", |e| {
                 (api.open)(self.sensor.ptr, self.pose_profile, e)
-            })?;
-            if let Err(err) = api.call("starting the pose stream", |e| {
-                (api.start)(
-                    self.sensor.ptr,
-                    on_frame_trampoline,
-                    &*frames as *const FrameState as *mut c_void,
-                    e,
-                )
-            }) {
-                let _ = api.call("closing the pose stream", |e| {
-                    (api.close)(self.sensor.ptr, e)
-                });
-                return Err(err);
+            })
+            .and_then(|()| {
+                api.call("starting the pose stream", |e| {
+                    (api.start)(
+                        self.sensor.ptr,
+                        on_frame_trampoline,
+                        &*frames as *const FrameState as *mut c_void,
+                        e,
+                    )
+                })
+                .inspect_err(|_| {
+                    let _ = api.call("closing the pose stream", |e| {
+                        (api.close)(self.sensor.ptr, e)
+                    });
+                })
+            })
+        };
+        if let Err(e) = started {
+            // The sensor may outlive this session inside librealsense with the
+            // notification callback still registered: its state must never be freed.
+            if let Some(n) = notifications {
+                Box::leak(n);
             }
+            return Err(e);
         }
         Ok(Streaming {
             session: Some(self),
