@@ -677,3 +677,30 @@ fn the_simulated_operator_starts_each_episode_at_the_beginning_of_a_cycle() {
         );
     }
 }
+
+#[test]
+fn gaps_in_camera_sequence_numbers_are_counted_as_skipped_frames() {
+    let dir = scratch("skipped");
+    let rt = sim_runtime().unwrap();
+    rt.block_on(async {
+        let mut rig = rig_config(true);
+        // Every 10th frame never arrives, as when a capture card's driver drops frames.
+        rig.camera.drop_every = Some(10);
+        let (mut rec, _) = recorder(rig, quick_config(2.0), &dir);
+        rec.start().await.unwrap();
+        let sum = rec
+            .record_episode(&Control::new(), &mut |_| {})
+            .await
+            .unwrap();
+        assert!(sum.complete, "{:?}", sum.incomplete_reason);
+        assert_eq!(sum.sync.frames_dropped, 0, "{:?}", sum.sync);
+        // 2 s at 60 Hz with one frame in ten missing: 9 received per gap.
+        let received = sum.sync.frames_received;
+        let skipped = sum.sync.frames_skipped;
+        assert!(
+            skipped + 1 >= received / 9 && skipped <= received / 9 + 1,
+            "{skipped} skipped of {received} received"
+        );
+        rec.finish().await.unwrap();
+    });
+}
