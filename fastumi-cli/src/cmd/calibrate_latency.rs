@@ -84,6 +84,10 @@ async fn run_on<K: Clock + Clone + 'static>(
 /// Runs the calibration.
 pub fn run(a: Args) -> CmdResult {
     let rig = RigConfig::load(&a.rig)?;
+    // A rig's GoPro is put into its recording mode for the calibration too, so the latency
+    // measured is the one recordings will have.
+    let (rig, camera_control) = crate::camera_control::split(rig)?;
+    let _camera_awake = crate::camera_control::prepare(camera_control.as_ref())?;
     let all_sim = rig_devices::all_simulated(&rig);
     let clock = a
         .clock
