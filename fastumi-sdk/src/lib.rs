@@ -2,6 +2,7 @@
 #![warn(missing_docs)]
 
 pub mod aruco;
+pub mod atomic;
 pub mod clock;
 pub mod collect;
 pub mod config;

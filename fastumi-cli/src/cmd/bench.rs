@@ -23,6 +23,9 @@ enum What {
     Xarm(super::bench_xarm::Args),
     /// The UR client against the UR simulator on loopback.
     Ur(super::bench_ur::Args),
+    /// Record -> check -> convert -> replay for an hour on the simulated rig at real time,
+    /// sampling memory, open files and threads every minute.
+    Soak(super::soak::Args),
 }
 
 #[derive(Debug, clap::Args)]
@@ -53,6 +56,7 @@ pub fn run(args: Args) -> CmdResult {
         What::Ik(a) => run_ik(a),
         What::Xarm(a) => super::bench_xarm::run(a),
         What::Ur(a) => super::bench_ur::run(a),
+        What::Soak(a) => super::soak::run(a),
     }
 }
 

@@ -20,4 +20,5 @@ pub mod sim;
 pub mod sim_robotiq;
 pub mod sim_ur;
 pub mod sim_xarm;
+pub mod soak;
 pub mod width;

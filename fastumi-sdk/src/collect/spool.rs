@@ -22,7 +22,7 @@ use bytes::Bytes;
 use serde::{Deserialize, Serialize};
 
 use crate::episode::{
-    ChannelOrder, Episode, EpisodeMeta, ImageStack, QposLayout, Table, TrackerStream,
+    ChannelOrder, Episode, EpisodeMeta, FrameSource, ImageStack, QposLayout, Table, TrackerStream,
 };
 use crate::error::{Error, Result};
 use crate::geometry::{pose_from_array, pose_to_array};
@@ -314,43 +314,121 @@ pub(crate) fn write_meta(
     Ok(())
 }
 
-/// Loads a complete spooled episode, images included (only its steps' frames).
-pub fn load(spool: &Path, index: u64) -> Result<Episode> {
-    let path = meta_path(spool, index);
-    let text = std::fs::read(&path).map_err(|e| Error::io("reading", &path, e))?;
-    let m: SpoolMeta = serde_json::from_slice(&text)
-        .map_err(|e| Error::invalid_data(path.display().to_string(), e.to_string()))?;
-    let fpath = frames_path(spool, index);
-    let mut images = ImageStack::new(m.width, m.height, m.order);
-    let fb = images.frame_bytes();
-    let mut file = std::fs::File::open(&fpath).map_err(|e| Error::io("opening", &fpath, e))?;
-    let size = file
-        .metadata()
-        .map_err(|e| Error::io("reading", &fpath, e))?
-        .len();
-    // Where each spooled frame starts and how long it is stored.
-    let spans: Vec<(u64, u64)> = match m.codec {
-        SpoolCodec::Raw => (0..m.frames)
-            .map(|k| (k.saturating_mul(fb as u64), fb as u64))
-            .collect(),
+/// The steps' frames of a complete spool, read from disk one at a time (the writer's
+/// [`FrameSource`]): what lets an episode of any length be written in the memory of one
+/// frame.
+#[derive(Debug)]
+pub struct SpoolFrames {
+    path: PathBuf,
+    file: std::fs::File,
+    /// Where each spooled frame starts and how long it is stored.
+    spans: Vec<(u64, u64)>,
+    /// Which spooled frames are the steps, in order.
+    kept: Vec<u64>,
+    codec: SpoolCodec,
+    width: u32,
+    height: u32,
+    order: ChannelOrder,
+    packed: Vec<u8>,
+}
+
+impl FrameSource for SpoolFrames {
+    fn width(&self) -> u32 {
+        self.width
+    }
+    fn height(&self) -> u32 {
+        self.height
+    }
+    fn order(&self) -> ChannelOrder {
+        self.order
+    }
+    fn len(&self) -> usize {
+        self.kept.len()
+    }
+    fn read_frame(&mut self, i: usize, out: &mut Vec<u8>) -> Result<()> {
+        let fb = self.width as usize * self.height as usize * 3;
+        let bad = |what: String| Error::invalid_data(self.path.display().to_string(), what);
+        let k = *self
+            .kept
+            .get(i)
+            .ok_or_else(|| bad(format!("step {i} of {}", self.kept.len())))?;
+        let &(at, n) = usize::try_from(k)
+            .ok()
+            .and_then(|k| self.spans.get(k))
+            .ok_or_else(|| bad(format!("step frame {k} of {} frames", self.spans.len())))?;
+        self.file
+            .seek(SeekFrom::Start(at))
+            .map_err(|e| Error::io("reading", &self.path, e))?;
+        out.resize(fb, 0);
+        match self.codec {
+            SpoolCodec::Raw => self
+                .file
+                .read_exact(out)
+                .map_err(|e| Error::io("reading", &self.path, e))?,
+            SpoolCodec::Lz4 => {
+                let n = usize::try_from(n).map_err(|_| bad(format!("frame {k}: {n} bytes")))?;
+                self.packed.resize(n, 0);
+                self.file
+                    .read_exact(&mut self.packed)
+                    .map_err(|e| Error::io("reading", &self.path, e))?;
+                let got = lz4_flex::block::decompress_into(&self.packed, out)
+                    .map_err(|e| bad(format!("spooled frame {k}: {e}")))?;
+                if got != fb {
+                    return Err(bad(format!(
+                        "spooled frame {k}: {got} bytes, expected {fb}"
+                    )));
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Where each of `frames` spooled frames starts and how long it is stored, checked against
+/// the frames file's size.
+fn frame_spans(
+    codec: SpoolCodec,
+    frames: u64,
+    stored: &[u32],
+    frame_bytes: u64,
+) -> std::result::Result<Vec<(u64, u64)>, String> {
+    match codec {
+        SpoolCodec::Raw => Ok((0..frames)
+            .map(|k| (k.saturating_mul(frame_bytes), frame_bytes))
+            .collect()),
         SpoolCodec::Lz4 => {
-            if m.stored.len() as u64 != m.frames {
-                return Err(Error::invalid_data(
-                    path.display().to_string(),
-                    format!("{} stored sizes for {} frames", m.stored.len(), m.frames),
-                ));
+            if stored.len() as u64 != frames {
+                return Err(format!("{} stored sizes for {frames} frames", stored.len()));
             }
             let mut at = 0u64;
-            m.stored
+            Ok(stored
                 .iter()
                 .map(|&n| {
                     let span = (at, u64::from(n));
                     at += u64::from(n);
                     span
                 })
-                .collect()
+                .collect())
         }
-    };
+    }
+}
+
+/// Opens a complete spooled episode: everything but the pixels (its `images` has the frame
+/// size and no data), and its steps' frames as a [`SpoolFrames`].
+pub fn open(spool: &Path, index: u64) -> Result<(Episode, SpoolFrames)> {
+    let path = meta_path(spool, index);
+    let text = std::fs::read(&path).map_err(|e| Error::io("reading", &path, e))?;
+    let m: SpoolMeta = serde_json::from_slice(&text)
+        .map_err(|e| Error::invalid_data(path.display().to_string(), e.to_string()))?;
+    let fpath = frames_path(spool, index);
+    let fb = m.width as u64 * m.height as u64 * 3;
+    let file = std::fs::File::open(&fpath).map_err(|e| Error::io("opening", &fpath, e))?;
+    let size = file
+        .metadata()
+        .map_err(|e| Error::io("reading", &fpath, e))?
+        .len();
+    let spans = frame_spans(m.codec, m.frames, &m.stored, fb)
+        .map_err(|e| Error::invalid_data(path.display().to_string(), e))?;
     let expected = spans.last().map(|(a, n)| a + n).unwrap_or(0);
     if size != expected {
         return Err(Error::invalid_data(
@@ -361,39 +439,11 @@ pub fn load(spool: &Path, index: u64) -> Result<Episode> {
             ),
         ));
     }
-    images.data = vec![0; m.kept.len() * fb];
-    let mut packed = Vec::new();
-    for (slot, &k) in images.data.chunks_exact_mut(fb.max(1)).zip(&m.kept) {
-        let Some(&(at, n)) = usize::try_from(k).ok().and_then(|k| spans.get(k)) else {
-            return Err(Error::invalid_data(
-                path.display().to_string(),
-                format!("step frame {k} of {} frames", m.frames),
-            ));
-        };
-        file.seek(SeekFrom::Start(at))
-            .map_err(|e| Error::io("reading", &fpath, e))?;
-        match m.codec {
-            SpoolCodec::Raw => file
-                .read_exact(slot)
-                .map_err(|e| Error::io("reading", &fpath, e))?,
-            SpoolCodec::Lz4 => {
-                packed.resize(n as usize, 0);
-                file.read_exact(&mut packed)
-                    .map_err(|e| Error::io("reading", &fpath, e))?;
-                let got = lz4_flex::block::decompress_into(&packed, slot).map_err(|e| {
-                    Error::invalid_data(
-                        fpath.display().to_string(),
-                        format!("spooled frame {k}: {e}"),
-                    )
-                })?;
-                if got != fb {
-                    return Err(Error::invalid_data(
-                        fpath.display().to_string(),
-                        format!("spooled frame {k}: {got} bytes, expected {fb}"),
-                    ));
-                }
-            }
-        }
+    if let Some(&k) = m.kept.iter().find(|&&k| k >= m.frames) {
+        return Err(Error::invalid_data(
+            path.display().to_string(),
+            format!("step frame {k} of {} frames", m.frames),
+        ));
     }
     let poses = m
         .tracker_poses
@@ -402,7 +452,7 @@ pub fn load(spool: &Path, index: u64) -> Result<Episode> {
         .collect::<Result<Vec<_>>>()?;
     let ep = Episode {
         meta: m.meta,
-        images,
+        images: ImageStack::new(m.width, m.height, m.order),
         qpos: Table::new(m.qpos_columns, m.qpos_layout, unbits(&m.qpos))?,
         action: Table::new(m.action_columns, m.qpos_layout, unbits(&m.action))?,
         step_time_s: unbits(&m.step_time_s),
@@ -415,6 +465,29 @@ pub fn load(spool: &Path, index: u64) -> Result<Episode> {
         }),
         ..Default::default()
     };
+    ep.validate_for_frames(m.width, m.height, m.kept.len())?;
+    let frames = SpoolFrames {
+        path: fpath,
+        file,
+        spans,
+        kept: m.kept,
+        codec: m.codec,
+        width: m.width,
+        height: m.height,
+        order: m.order,
+        packed: Vec::new(),
+    };
+    Ok((ep, frames))
+}
+
+/// Loads a complete spooled episode, images included (only its steps' frames).
+pub fn load(spool: &Path, index: u64) -> Result<Episode> {
+    let (mut ep, mut frames) = open(spool, index)?;
+    let mut frame = Vec::new();
+    for i in 0..frames.len() {
+        frames.read_frame(i, &mut frame)?;
+        ep.images.data.extend_from_slice(&frame);
+    }
     ep.validate()?;
     Ok(ep)
 }

@@ -12,7 +12,7 @@ use serde::{Deserialize, Serialize};
 use tokio::sync::{Notify, mpsc};
 
 use super::spool;
-use crate::episode::{WriteOptions, write_episode_owned};
+use crate::episode::{WriteOptions, write_episode_frames};
 use crate::error::{Error, ErrorKind, Result};
 
 /// The outcome of writing one episode.
@@ -158,11 +158,11 @@ impl EpisodeWriter {
                     if let Some(h) = &hold {
                         drop(h.lock());
                     }
-                    // Only this one episode is in memory while it is written.
+                    // Streamed from the spool: one frame in memory at a time.
                     let mut steps = 0;
-                    let result = spool::load(&spool_dir, job.index).and_then(|ep| {
+                    let result = spool::open(&spool_dir, job.index).and_then(|(ep, mut frames)| {
                         steps = ep.len();
-                        write_episode_owned(&job.path, ep, &options)
+                        write_episode_frames(&job.path, &ep, &mut frames, &options)
                     });
                     if result.is_ok() {
                         spool::remove(&spool_dir, job.index);

@@ -1,338 +1,32 @@
-//! The only place that talks to the HDF5 crate (`hdf5-pure`, pure Rust). Everything above it
-//! sees [`Episode`] and [`EpisodeReader`].
+//! The only place that reads HDF5 (`hdf5-pure`, pure Rust; writing is in
+//! [`super::hdf5_write`], with `rust-hdf5`, which can write an N-D dataset chunk by chunk).
+//! Everything above it sees [`Episode`] and [`EpisodeReader`].
 //!
-//! Known limits of the crate that shape this code (see `docs/episode-format.md`):
-//! - no bool (enum) attribute can be written, so `sim` is a u8 (h5py: `np.uint8(0)`);
-//!   h5py's numpy bools read back as i8 0/1;
-//! - an N-D dataset is written whole, so the image array is in memory when the file is
-//!   written (the collection pipeline keeps one episode in memory per writer).
+//! h5py's numpy bools read back as i8 0/1; this project writes `sim` as a u8
+//! (h5py: `np.uint8(0)`).
 
 use std::collections::BTreeMap;
-use std::fs::File;
-use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 
 use hdf5_pure as h5;
 
-use super::image::{convert_order, resize_bilinear};
 use super::{
     AttrValue, ChannelOrder, Column, Episode, EpisodeMeta, GripperTrack, ImageStack, QposLayout,
-    SCHEMA_VERSION, Table, TrackerStream, WriteOptions,
+    SCHEMA_VERSION, Table, TrackerStream,
 };
 use crate::device::DeviceInfo;
 use crate::error::{Error, Result};
-use crate::geometry::{Pose, pose_from_array, pose_to_array};
+use crate::geometry::{Pose, pose_from_array};
 
 const IMAGES: &str = "observations/images/front";
 const QPOS: &str = "observations/qpos";
 const ACTION: &str = "action";
 const EXT: &str = "fastumi";
 const QUATERNION_ORDER: &str = "xyzw";
-const POSE_COLUMNS: &str = "x,y,z,qx,qy,qz,qw";
-
-/// Writes `episode` to `path` (images copied once; use [`write_episode_owned`] to avoid the
-/// copy). The file appears under its final name only when complete: it is written as
-/// `<path>.tmp`, fsynced (unless `options.fsync` is off) and renamed.
-pub fn write_episode(
-    path: impl AsRef<Path>,
-    episode: &Episode,
-    options: &WriteOptions,
-) -> Result<()> {
-    episode.validate()?;
-    let images = prepare_images(episode.images.clone(), options)?;
-    write_file(path.as_ref(), episode, images, options)
-}
-
-/// Like [`write_episode`], but moves the image buffer into the file builder instead of
-/// copying it: what the recorder uses for full-size episodes.
-pub fn write_episode_owned(
-    path: impl AsRef<Path>,
-    mut episode: Episode,
-    options: &WriteOptions,
-) -> Result<()> {
-    episode.validate()?;
-    let images = prepare_images(std::mem::take(&mut episode.images), options)?;
-    write_file(path.as_ref(), &episode, images, options)
-}
 
 /// Reads a whole episode, images included.
 pub fn read_episode(path: impl AsRef<Path>) -> Result<Episode> {
     EpisodeReader::open(path)?.read_all()
-}
-
-fn prepare_images(mut images: ImageStack, options: &WriteOptions) -> Result<ImageStack> {
-    if let Some((w, h)) = options.resize
-        && (w, h) != (images.width, images.height)
-    {
-        if w == 0 || h == 0 {
-            return Err(Error::config(
-                "episode write options",
-                format!("resize to {w}x{h}"),
-            ));
-        }
-        let mut out = Vec::with_capacity(images.len() * w as usize * h as usize * 3);
-        for i in 0..images.len() {
-            let frame = images.frame(i).unwrap_or(&[]);
-            out.extend(resize_bilinear(frame, images.width, images.height, w, h));
-        }
-        images = ImageStack {
-            width: w,
-            height: h,
-            order: images.order,
-            data: out,
-        };
-    }
-    convert_order(&mut images.data, images.order, options.order);
-    images.order = options.order;
-    Ok(images)
-}
-
-fn text(s: &str) -> h5::AttrValue {
-    h5::AttrValue::VarLenString(s.to_string())
-}
-
-fn to_h5_attr(v: &AttrValue) -> h5::AttrValue {
-    match v {
-        AttrValue::Int(i) => h5::AttrValue::I64(*i),
-        AttrValue::Float(f) => h5::AttrValue::F64(*f),
-        AttrValue::Text(s) => text(s),
-        AttrValue::Floats(v) => h5::AttrValue::F64Array(v.clone()),
-        AttrValue::Ints(v) => h5::AttrValue::I64Array(v.clone()),
-    }
-}
-
-fn json_attr<T: serde::Serialize>(what: &str, v: &T) -> Result<h5::AttrValue> {
-    serde_json::to_string(v)
-        .map(|s| text(&s))
-        .map_err(|e| Error::invalid_data("episode metadata", format!("{what}: {e}")))
-}
-
-fn set_table(group: &mut h5::GroupBuilder, name: &str, t: &Table) {
-    let ds = group
-        .create_dataset(name)
-        .with_f64_data(&t.data)
-        .with_shape(&[t.rows() as u64, t.columns as u64]);
-    ds.set_attr("layout", text(t.layout.name()));
-    if matches!(t.layout, QposLayout::Pose | QposLayout::PoseGripper) {
-        ds.set_attr("columns", text(POSE_COLUMNS));
-        ds.set_attr("quaternion_order", text(QUATERNION_ORDER));
-        ds.set_attr("units", text("m"));
-    }
-}
-
-/// A writer that remembers the first I/O error, so a full disk is reported as such rather
-/// than as whatever the HDF5 crate makes of it.
-struct Sink {
-    inner: BufWriter<File>,
-    error: Option<std::io::Error>,
-}
-
-impl Write for Sink {
-    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
-        self.inner.write(buf).inspect_err(|e| {
-            if self.error.is_none() {
-                self.error = Some(std::io::Error::new(e.kind(), e.to_string()));
-            }
-        })
-    }
-    fn flush(&mut self) -> std::io::Result<()> {
-        self.inner.flush().inspect_err(|e| {
-            if self.error.is_none() {
-                self.error = Some(std::io::Error::new(e.kind(), e.to_string()));
-            }
-        })
-    }
-}
-
-/// The temporary name an episode is written under before its rename (`<name>.tmp`).
-pub fn temp_path(path: &Path) -> PathBuf {
-    let mut name = path
-        .file_name()
-        .map(|n| n.to_os_string())
-        .unwrap_or_default();
-    name.push(".tmp");
-    path.with_file_name(name)
-}
-
-fn write_file(path: &Path, ep: &Episode, images: ImageStack, opts: &WriteOptions) -> Result<()> {
-    let n = images.len() as u64;
-    if n == 0 {
-        return Err(Error::invalid_data(
-            format!("episode for {}", path.display()),
-            "no step to write (HDF5 files of this layout need at least one frame)",
-        ));
-    }
-    let mut b = h5::FileBuilder::new();
-    b.set_attr("sim", h5::AttrValue::U8(u8::from(ep.meta.sim)));
-    for (k, v) in &ep.meta.attrs {
-        if k != "sim" {
-            b.set_attr(k, to_h5_attr(v));
-        }
-    }
-
-    let (w, h) = (images.width as u64, images.height as u64);
-    let mut obs = b.create_group("observations");
-    let mut imgs = obs.create_group("images");
-    let ds = imgs
-        .create_dataset("front")
-        .with_raw_data(h5::make_u8_type(), images.data, n * h * w * 3)
-        .with_shape(&[n, h, w, 3])
-        .with_chunks(&[1, h, w, 3]);
-    if let Some(level) = opts.compression {
-        ds.with_deflate(level.min(9));
-    }
-    ds.set_attr("channel_order", text(images.order.name()));
-    obs.add_group(imgs.finish());
-    set_table(&mut obs, "qpos", &ep.qpos);
-    if let Some(g) = &ep.gripper {
-        // Next to qpos so a human browsing the file finds it; old readers ignore it.
-        obs.create_dataset("gripper_width_m")
-            .with_f64_data(&g.width_m)
-            .set_attr("units", text("m"));
-    }
-    b.add_group(obs.finish());
-
-    let ads = b
-        .create_dataset(ACTION)
-        .with_f64_data(&ep.action.data)
-        .with_shape(&[ep.action.rows() as u64, ep.action.columns as u64]);
-    ads.set_attr("layout", text(ep.action.layout.name()));
-    if matches!(ep.action.layout, QposLayout::Pose | QposLayout::PoseGripper) {
-        ads.set_attr("columns", text(POSE_COLUMNS));
-        ads.set_attr("quaternion_order", text(QUATERNION_ORDER));
-    }
-
-    let m = &ep.meta;
-    let mut ext = b.create_group(EXT);
-    ext.set_attr("schema_version", h5::AttrValue::I64(SCHEMA_VERSION));
-    ext.set_attr(
-        "writer",
-        text(concat!("fastumi-sdk ", env!("CARGO_PKG_VERSION"))),
-    );
-    ext.set_attr("complete", h5::AttrValue::U8(u8::from(m.complete)));
-    ext.set_attr(
-        "incomplete_reason",
-        text(m.incomplete_reason.as_deref().unwrap_or("")),
-    );
-    if let Some(i) = m.index {
-        ext.set_attr("index", h5::AttrValue::I64(i as i64));
-    }
-    ext.set_attr("start_time_s", h5::AttrValue::F64(m.start_time_s));
-    ext.set_attr("channel_order", text(images.order.name()));
-    ext.set_attr("quaternion_order", text(QUATERNION_ORDER));
-    ext.set_attr("pose_columns", text(POSE_COLUMNS));
-    if let Some(t) = &m.tracker {
-        ext.set_attr("tracker_info", json_attr("tracker info", t)?);
-    }
-    if let Some(c) = &m.camera {
-        ext.set_attr("camera_info", json_attr("camera info", c)?);
-    }
-    if let Some(s) = &m.sync {
-        ext.set_attr("sync", json_attr("sync", s)?);
-    }
-    if let Some(q) = &m.quality {
-        ext.set_attr("quality", json_attr("quality", q)?);
-    }
-    if !ep.step_time_s.is_empty() {
-        ext.create_dataset("step_time_s")
-            .with_f64_data(&ep.step_time_s)
-            .set_attr("units", text("s since episode start"));
-    }
-    if !ep.frame_sequence.is_empty() {
-        ext.create_dataset("frame_sequence")
-            .with_i64_data(&ep.frame_sequence);
-    }
-    if !ep.pose_filled.is_empty() {
-        ext.create_dataset("pose_filled")
-            .with_u8_data(&ep.pose_filled);
-    }
-    if let Some(g) = &ep.gripper {
-        let mut gg = ext.create_group("gripper");
-        gg.set_attr("source", text(&g.source));
-        gg.create_dataset("width_m").with_f64_data(&g.width_m);
-        gg.create_dataset("detection")
-            .with_u8_data(&g.detection)
-            .set_attr(
-                "bits",
-                text("bit0 left marker seen, bit1 right marker seen"),
-            );
-        ext.add_group(gg.finish());
-    }
-    if let Some(t) = &ep.tracker
-        && !t.is_empty()
-    {
-        let mut tg = ext.create_group("tracker");
-        tg.create_dataset("time_s").with_f64_data(&t.time_s);
-        let poses: Vec<f64> = t.poses.iter().flat_map(pose_to_array).collect();
-        tg.create_dataset("pose")
-            .with_f64_data(&poses)
-            .with_shape(&[t.len() as u64, 7])
-            .set_attr("columns", text(POSE_COLUMNS));
-        tg.create_dataset("confidence")
-            .with_u8_data(&t.confidence)
-            .set_attr("levels", text("0 failed, 1 low, 2 medium, 3 high"));
-        ext.add_group(tg.finish());
-    }
-    if !ep.extra.is_empty() {
-        let mut xg = ext.create_group("extra");
-        for (name, col) in &ep.extra {
-            let to64 = |s: &[usize]| s.iter().map(|&d| d as u64).collect::<Vec<_>>();
-            match col {
-                Column::F64 { shape, data } => {
-                    xg.create_dataset(name)
-                        .with_f64_data(data)
-                        .with_shape(&to64(shape));
-                }
-                Column::U8 { shape, data } => {
-                    xg.create_dataset(name)
-                        .with_u8_data(data)
-                        .with_shape(&to64(shape));
-                }
-                Column::I64 { shape, data } => {
-                    xg.create_dataset(name)
-                        .with_i64_data(data)
-                        .with_shape(&to64(shape));
-                }
-            }
-        }
-        ext.add_group(xg.finish());
-    }
-    b.add_group(ext.finish());
-
-    let tmp = temp_path(path);
-    let file = File::create(&tmp).map_err(|e| Error::io("creating", &tmp, e))?;
-    let mut sink = Sink {
-        inner: BufWriter::with_capacity(1 << 20, file),
-        error: None,
-    };
-    let result = b
-        .finish_to(&mut sink)
-        .map_err(|e| e.to_string())
-        .and_then(|()| sink.flush().map_err(|e| e.to_string()));
-    if let Err(e) = result {
-        let _ = std::fs::remove_file(&tmp);
-        return Err(match sink.error.take() {
-            Some(io) => Error::io("writing", &tmp, io),
-            None => Error::invalid_data(format!("HDF5 writer for {}", tmp.display()), e),
-        });
-    }
-    let file = sink
-        .inner
-        .into_inner()
-        .map_err(|e| Error::io("writing", &tmp, e.into_error()))?;
-    if opts.fsync {
-        file.sync_all().map_err(|e| Error::io("syncing", &tmp, e))?;
-    }
-    drop(file);
-    std::fs::rename(&tmp, path).map_err(|e| Error::io("renaming into place", path, e))?;
-    if opts.fsync
-        && let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty())
-        && let Ok(d) = File::open(dir)
-    {
-        // Makes the rename itself durable; a directory that cannot be opened is not fatal.
-        let _ = d.sync_all();
-    }
-    Ok(())
 }
 
 /// Width, height, order and count of the images in a file.
@@ -553,6 +247,9 @@ impl EpisodeReader {
             }
             meta.complete = int("complete").is_none_or(|c| c != 0);
             meta.incomplete_reason = txt("incomplete_reason").filter(|s| !s.is_empty());
+            if int("truncated").is_some_and(|t| t != 0) {
+                meta.truncated = Some(txt("truncated_reason").unwrap_or_default());
+            }
             meta.index = int("index").and_then(|i| u64::try_from(i).ok());
             meta.start_time_s = ext_attrs
                 .get("start_time_s")

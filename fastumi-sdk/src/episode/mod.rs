@@ -27,6 +27,7 @@
 
 mod carry;
 mod hdf5;
+mod hdf5_write;
 mod image;
 
 use std::collections::BTreeMap;
@@ -34,11 +35,12 @@ use std::collections::BTreeMap;
 use serde::{Deserialize, Serialize};
 
 pub use self::carry::{verbatim_blocker, write_with_source_images};
-pub use self::hdf5::{
-    DatasetInfo, EpisodeReader, ImageInfo, read_episode, temp_path, write_episode,
-    write_episode_owned,
+pub use self::hdf5::{DatasetInfo, EpisodeReader, ImageInfo, read_episode};
+pub use self::hdf5_write::{
+    FrameSource, StackFrames, write_episode, write_episode_frames, write_episode_owned,
 };
 pub use self::image::{convert_order, resize_bilinear};
+pub use crate::atomic::temp_path;
 
 use crate::device::DeviceInfo;
 use crate::error::{Error, Result};
@@ -381,6 +383,11 @@ pub struct EpisodeMeta {
     pub quality: Option<serde_json::Value>,
     /// Other root attributes found in or destined for the file.
     pub attrs: BTreeMap<String, AttrValue>,
+    /// Set when the episode was recovered from the spool of a recording cut off (the
+    /// process died): why, and up to where (`fastumi/` attributes `truncated = 1` and
+    /// `truncated_reason`). Such an episode is also `complete = false`.
+    #[serde(default)]
+    pub truncated: Option<String>,
 }
 
 /// One episode in memory.
@@ -478,23 +485,8 @@ impl Episode {
     /// Checks that every per-step field has one entry per step and that poses are finite
     /// unit quaternions; the message names the field and the row.
     pub fn validate(&self) -> Result<()> {
-        let n = self.len();
-        let bad = |what: &str, got: usize| {
-            Err(Error::invalid_data(
-                "episode",
-                format!("{what} has {got} entries for {n} steps (qpos rows)"),
-            ))
-        };
-        if self.images.frame_bytes() == 0 {
-            return Err(Error::invalid_data(
-                "episode",
-                format!(
-                    "image size {}x{} is empty",
-                    self.images.width, self.images.height
-                ),
-            ));
-        }
-        if self.images.data.len() % self.images.frame_bytes() != 0 {
+        if self.images.frame_bytes() != 0 && self.images.data.len() % self.images.frame_bytes() != 0
+        {
             return Err(Error::invalid_data(
                 "episode",
                 format!(
@@ -505,8 +497,28 @@ impl Episode {
                 ),
             ));
         }
-        if self.images.len() != n {
-            return bad("observations/images/front", self.images.len());
+        self.validate_for_frames(self.images.width, self.images.height, self.images.len())
+    }
+
+    /// [`validate`](Self::validate) for an episode whose `frames` frames of
+    /// `width x height` are elsewhere (a spool on disk): every table must have one row per
+    /// frame.
+    pub fn validate_for_frames(&self, width: u32, height: u32, frames: usize) -> Result<()> {
+        let n = self.len();
+        let bad = |what: &str, got: usize| {
+            Err(Error::invalid_data(
+                "episode",
+                format!("{what} has {got} entries for {n} steps (qpos rows)"),
+            ))
+        };
+        if width == 0 || height == 0 {
+            return Err(Error::invalid_data(
+                "episode",
+                format!("image size {width}x{height} is empty"),
+            ));
+        }
+        if frames != n {
+            return bad("observations/images/front", frames);
         }
         if self.action.rows() != n {
             return bad("action", self.action.rows());
