@@ -43,6 +43,8 @@ enum Command {
     Export(cmd::export::Args),
     /// Record synchronized episodes into FastUMI HDF5 files.
     Record(cmd::record::Args),
+    /// Write the episodes an interrupted `record` left spooled; recover cut-off ones.
+    Recover(cmd::recover::Args),
     /// Quality report of episode files (non-zero exit when one fails).
     Check(cmd::check::Args),
     /// Layout, shapes, dtypes, duration, rates and attributes of an episode file.
@@ -97,6 +99,7 @@ fn main() -> ExitCode {
         Command::Ik(args) => cmd::ik::run(args),
         Command::Fk(args) => cmd::fk::run(args),
         Command::Bench(args) => cmd::bench::run(args),
+        Command::Recover(args) => cmd::recover::run(args),
         Command::Record(args) => cmd::record::run(args),
         Command::Check(args) => cmd::check::run(args),
         Command::Inspect(args) => cmd::inspect::run(args),

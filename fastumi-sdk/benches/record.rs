@@ -26,6 +26,11 @@
 //! - `FASTUMI_BENCH_DIR` where the episodes go (default: the system temp dir); deleted
 //!   after each run.
 //!
+//! - `FASTUMI_BENCH_WRITERS` `stream` (the episode writer: one image chunk at a time from
+//!   the spool), `memory` (the previous writer, whole episode in memory, on a thread
+//!   beside the recorder, for comparison; not at idle priority; its "finish s" is the
+//!   wait after acquisition), or both (default `stream,memory`).
+//!
 //! The 10-minute session of docs/collection.md:
 //! `FASTUMI_BENCH_EPISODES=2,20 FASTUMI_BENCH_EPISODE_S=30 FASTUMI_BENCH_FINISH=0`.
 
@@ -33,7 +38,7 @@ use std::path::Path;
 use std::process::Command;
 use std::time::Instant;
 
-use fastumi_sdk::collect::{CollectConfig, Control, Recorder, SpoolCodec};
+use fastumi_sdk::collect::{CollectConfig, Control, Recorder, SpoolCodec, spool};
 use fastumi_sdk::episode::WriteOptions;
 use fastumi_sdk::sim::{SimRig, SimRigConfig};
 use fastumi_sdk::{SimClock, sim_runtime};
@@ -45,6 +50,57 @@ struct Case {
     codec: SpoolCodec,
     background: bool,
     finish: bool,
+    /// The previous writer (whole episode in memory, `hdf5-pure`) instead of the streaming
+    /// one: the comparison of the same run.
+    in_memory: bool,
+}
+
+/// The writer this SDK had before the streaming one, kept here (and only here) as the
+/// benchmark's comparison: it loads a spooled episode whole and hands `hdf5-pure` the image
+/// array, which lays the file out (chunks split and compressed) before writing a byte. The
+/// image dataset is written exactly as before (same chunks, same filter); the small
+/// `fastumi/` metadata is left out, it does not change the figures.
+mod in_memory {
+    use std::io::Write;
+    use std::path::Path;
+
+    use fastumi_sdk::collect::spool;
+    use hdf5_pure as h5;
+
+    pub fn write(spool_dir: &Path, index: u64, path: &Path) -> Result<(), String> {
+        let ep = spool::load(spool_dir, index).map_err(|e| e.to_string())?;
+        let n = ep.images.len() as u64;
+        let (w, h) = (u64::from(ep.images.width), u64::from(ep.images.height));
+        let mut b = h5::FileBuilder::new();
+        b.set_attr("sim", h5::AttrValue::U8(0));
+        let mut obs = b.create_group("observations");
+        let mut imgs = obs.create_group("images");
+        imgs.create_dataset("front")
+            .with_raw_data(h5::make_u8_type(), ep.images.data, n * h * w * 3)
+            .with_shape(&[n, h, w, 3])
+            .with_chunks(&[1, h, w, 3])
+            .with_deflate(4);
+        obs.add_group(imgs.finish());
+        obs.create_dataset("qpos")
+            .with_f64_data(&ep.qpos.data)
+            .with_shape(&[n, ep.qpos.columns as u64]);
+        b.add_group(obs.finish());
+        b.create_dataset("action")
+            .with_f64_data(&ep.action.data)
+            .with_shape(&[n, ep.action.columns as u64]);
+        let tmp = path.with_extension("hdf5.tmp");
+        let file = std::fs::File::create(&tmp).map_err(|e| e.to_string())?;
+        let mut sink = std::io::BufWriter::with_capacity(1 << 20, file);
+        b.finish_to(&mut sink).map_err(|e| e.to_string())?;
+        sink.flush().map_err(|e| e.to_string())?;
+        let file = sink.into_inner().map_err(|e| e.to_string())?;
+        file.sync_all().map_err(|e| e.to_string())?;
+        std::fs::rename(&tmp, path).map_err(|e| e.to_string())?;
+        for ext in ["json", "frames"] {
+            let _ = std::fs::remove_file(spool_dir.join(format!("episode_{index}.{ext}")));
+        }
+        Ok(())
+    }
 }
 
 fn status_mb(key: &str) -> f64 {
@@ -70,6 +126,10 @@ fn dir_bytes(dir: &Path) -> u64 {
                 .sum()
         })
         .unwrap_or(0)
+}
+
+fn spool_dir_of(dir: &Path) -> std::path::PathBuf {
+    spool::spool_dir(dir)
 }
 
 fn rig_config() -> SimRigConfig {
@@ -100,11 +160,55 @@ fn child(case: Case) -> String {
         Err(e) => return format!("error {e}"),
     };
     let spool_dir = dir.join(".spool");
+    // The previous writer runs on a thread of its own, taking each episode as its spool
+    // completes; the recorder's own (streaming) writer is held and never writes.
+    let hold = std::sync::Arc::new(std::sync::Mutex::new(()));
+    let _held = case.in_memory.then(|| hold.lock());
+    let in_memory_done =
+        std::sync::Arc::new(std::sync::Mutex::new(
+            Vec::<(f64, Option<String>, u64)>::new(),
+        ));
+    let acquiring = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(true));
+    let legacy = case.in_memory.then(|| {
+        let (done, acquiring, spool_dir, dir) = (
+            in_memory_done.clone(),
+            acquiring.clone(),
+            spool_dir_of(&dir),
+            dir.clone(),
+        );
+        std::thread::spawn(move || {
+            let mut next = 0u64;
+            loop {
+                let (complete, _) = spool::list_spools(&spool_dir);
+                if complete.contains(&next) {
+                    let t = Instant::now();
+                    let path = dir.join(format!("episode_{next}.hdf5"));
+                    let r = in_memory::write(&spool_dir, next, &path);
+                    let bytes = std::fs::metadata(&path).map(|m| m.len()).unwrap_or(0);
+                    if let Ok(mut d) = done.lock() {
+                        d.push((t.elapsed().as_secs_f64(), r.err(), bytes));
+                    }
+                    next += 1;
+                } else if !acquiring.load(std::sync::atomic::Ordering::SeqCst) {
+                    break;
+                } else {
+                    std::thread::sleep(std::time::Duration::from_millis(20));
+                }
+            }
+        })
+    });
     let out = rt.block_on(async {
         let clock = SimClock::auto();
         let rig = SimRig::new(&rig_config(), clock.clone()).map_err(|e| e.to_string())?;
-        let mut rec =
-            Recorder::new(rig.tracker, rig.camera, clock, cfg, &dir).map_err(|e| e.to_string())?;
+        let mut rec = Recorder::with_writer_hold(
+            rig.tracker,
+            rig.camera,
+            clock,
+            cfg,
+            dir.clone(),
+            case.in_memory.then(|| hold.clone()),
+        )
+        .map_err(|e| e.to_string())?;
         rec.start().await.map_err(|e| e.to_string())?;
         let control = Control::new();
         let wall = Instant::now();
@@ -128,7 +232,35 @@ fn child(case: Case) -> String {
         let backlog = rec.pending_writes();
         let spool_gb = dir_bytes(&spool_dir) as f64 / 1e9;
         let finish_s;
-        if case.finish {
+        if case.in_memory {
+            rec.stop_devices().await;
+            acquiring.store(false, std::sync::atomic::Ordering::SeqCst);
+            if let Some(t) = legacy {
+                let _ = t.join();
+            }
+            finish_s = wall.elapsed().as_secs_f64() - acq_wall;
+            let done = in_memory_done.lock().map(|d| d.clone()).unwrap_or_default();
+            let bad = done.iter().filter(|d| d.1.is_some()).count();
+            let write_s = done.iter().map(|d| d.0).sum::<f64>() / done.len().max(1) as f64;
+            let mb = done.iter().map(|d| d.2).sum::<u64>() as f64 / 1e6;
+            // The held streaming writer never returns; the process exits without it.
+            std::mem::forget(rec);
+            return Ok::<_, String>(format!(
+                "ok {:.3} {:.1} {} {:.1} {:.1} {:.1} {} {:.1} {:.2} {} {:.2} {}",
+                data_s / acq_wall,
+                finish_s,
+                drops,
+                peak_1min,
+                peak_acq,
+                status_mb("VmHWM:"),
+                bad,
+                mb / done.len().max(1) as f64,
+                write_s,
+                backlog,
+                spool_gb,
+                done.len(),
+            ));
+        } else if case.finish {
             written.extend(rec.finish().await.map_err(|e| e.to_string())?);
             finish_s = wall.elapsed().as_secs_f64() - acq_wall;
         } else {
@@ -232,6 +364,7 @@ fn main() {
             codec: p.get(2).and_then(|s| parse_codec(s)).unwrap_or_default(),
             background: p.get(3) == Some(&"1"),
             finish: p.get(4) == Some(&"1"),
+            in_memory: p.get(5) == Some(&"memory"),
         };
         if p.get(5) == Some(&"baseline") {
             println!("{}", baseline(case));
@@ -259,6 +392,15 @@ fn main() {
     let codecs = env_list("FASTUMI_BENCH_CODECS", parse_codec, vec![SpoolCodec::Lz4]);
     let backgrounds = env_list("FASTUMI_BENCH_BACKGROUND", |s| Some(s == "1"), vec![true]);
     let finish = std::env::var("FASTUMI_BENCH_FINISH").map_or(true, |v| v != "0");
+    let writers = env_list(
+        "FASTUMI_BENCH_WRITERS",
+        |s| match s {
+            "stream" => Some(false),
+            "memory" => Some(true),
+            _ => None,
+        },
+        vec![false, true],
+    );
     let longest = lengths.iter().copied().max().unwrap_or(1);
     let mut cases = vec![(
         Case {
@@ -267,22 +409,26 @@ fn main() {
             codec: SpoolCodec::Raw,
             background: true,
             finish,
+            in_memory: false,
         },
         true,
     )];
-    for &codec in &codecs {
-        for &background in &backgrounds {
-            for &n in &lengths {
-                cases.push((
-                    Case {
-                        episodes: n,
-                        episode_s,
-                        codec,
-                        background,
-                        finish,
-                    },
-                    false,
-                ));
+    for &in_memory in &writers {
+        for &codec in &codecs {
+            for &background in &backgrounds {
+                for &n in &lengths {
+                    cases.push((
+                        Case {
+                            episodes: n,
+                            episode_s,
+                            codec,
+                            background,
+                            finish,
+                            in_memory,
+                        },
+                        false,
+                    ));
+                }
             }
         }
     }
@@ -334,7 +480,13 @@ fn main() {
                         },
                         u8::from(case.background),
                         u8::from(case.finish),
-                        if is_baseline { "baseline" } else { "pipeline" }
+                        if is_baseline {
+                            "baseline"
+                        } else if case.in_memory {
+                            "memory"
+                        } else {
+                            "pipeline"
+                        }
                     ),
                 )
                 .output();
@@ -364,7 +516,8 @@ fn main() {
             "devices only".to_string()
         } else {
             format!(
-                "record {} {}",
+                "{} {} {}",
+                if case.in_memory { "in-mem" } else { "stream" },
                 match case.codec {
                     SpoolCodec::Raw => "raw",
                     SpoolCodec::Lz4 => "lz4",

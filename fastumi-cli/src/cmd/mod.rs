@@ -15,6 +15,7 @@ pub mod fk;
 pub mod ik;
 pub mod inspect;
 pub mod record;
+pub mod recover;
 pub mod replay;
 pub mod sim;
 pub mod sim_robotiq;

@@ -237,7 +237,7 @@ async fn session<K: Clock + Clone + 'static>(
 ) -> Result<SessionReport, Box<dyn std::error::Error + Send + Sync>> {
     let (tracker, camera) = rig_devices::open_recording_devices(rig, sim_cfg, &clock)?;
     let rec = Recorder::new(tracker, camera, clock.clone(), config, out)?;
-    let (resumed, partial) = rec.resumed_spools();
+    let (resumed, _) = rec.resumed_spools();
     if !resumed.is_empty() {
         eprintln!(
             "finishing {} episode(s) spooled by an earlier session in {}: {resumed:?}",
@@ -245,10 +245,19 @@ async fn session<K: Clock + Clone + 'static>(
             out.display()
         );
     }
-    if !partial.is_empty() {
+    let (recovered, lost) = rec.recovered_spools();
+    for r in recovered {
         eprintln!(
-            "episode(s) {partial:?} in {} were cut off before they ended and cannot be recovered; their frame files are left there",
-            fastumi_sdk::collect::spool::spool_dir(out).display()
+            "episode {} was cut off while recording (the process stopped); recovered {} step(s) up to {:.2} s, marked truncated",
+            r.index, r.steps, r.last_step_s
+        );
+    }
+    for l in lost {
+        eprintln!(
+            "episode {} in {} was cut off and cannot be recovered ({}); its files are left there",
+            l.index,
+            fastumi_sdk::collect::spool::spool_dir(out).display(),
+            l.reason
         );
     }
     let control = Control::new();

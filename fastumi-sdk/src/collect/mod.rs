@@ -33,6 +33,7 @@
 //!   refuse; earlier files are never touched.
 
 mod operator;
+pub mod recover;
 mod session;
 pub mod spool;
 mod sync;
@@ -320,6 +321,7 @@ pub struct Recorder<P, C, K> {
     writer: EpisodeWriter,
     next_index: u64,
     resumed: (Vec<u64>, Vec<u64>),
+    recovered: (Vec<recover::Recovered>, Vec<recover::Lost>),
     started_at: Option<Timestamp>,
     rates: (f64, f64),
     infos: (Option<DeviceInfo>, Option<DeviceInfo>),
@@ -379,7 +381,11 @@ where
         Self::with_writer_hold(tracker, camera, clock, config, out_dir, None)
     }
 
-    pub(crate) fn with_writer_hold(
+    /// Like [`new`](Self::new); before each file the writer thread takes `hold` (tests
+    /// keep it locked to stand for a compressor that cannot keep up; the record benchmark,
+    /// to run the previous whole-episode writer beside the recorder for comparison).
+    #[doc(hidden)]
+    pub fn with_writer_hold(
         tracker: P,
         camera: C,
         clock: K,
@@ -392,6 +398,18 @@ where
         let cr = camera.nominal_rate_hz()?;
         let spool_dir = spool::spool_dir(&out_dir);
         let writer = EpisodeWriter::spawn_held(config.write.clone(), spool_dir.clone(), hold)?;
+        // Episodes cut off by a process that died become complete (truncated) spools first.
+        let mut recovered = Vec::new();
+        let mut lost = Vec::new();
+        for i in spool::list_spools(&spool_dir).1 {
+            match recover::recover_partial(&spool_dir, i) {
+                Ok(r) => recovered.push(r),
+                Err(e) => lost.push(recover::Lost {
+                    index: i,
+                    reason: e.to_string(),
+                }),
+            }
+        }
         let (complete, partial) = spool::list_spools(&spool_dir);
         for &i in &complete {
             let path = out_dir.join(format!("episode_{i}.hdf5"));
@@ -404,6 +422,7 @@ where
         }
         Ok(Recorder {
             resumed: (complete, partial),
+            recovered: (recovered, lost),
             infos: (tracker.info().ok(), camera.info().ok()),
             tracker: Some(tracker),
             camera: Some(camera),
@@ -484,6 +503,13 @@ where
         (&self.resumed.0, &self.resumed.1)
     }
 
+    /// Episodes an earlier process was recording when it died: those recovered from their
+    /// spools (truncated; they are among [`resumed_spools`](Self::resumed_spools)' complete
+    /// ones) and those that could not be, with the reason.
+    pub fn recovered_spools(&self) -> (&[recover::Recovered], &[recover::Lost]) {
+        (&self.recovered.0, &self.recovered.1)
+    }
+
     /// Waits until the writer finishes a file (at once when nothing is pending).
     pub async fn wait_for_writer(&self) {
         self.writer.wait_for_progress().await;
@@ -562,6 +588,28 @@ where
         // Samples a device buffered before the episode started are not part of it; the
         // readers discard them before they can crowd the queues.
         let t0 = self.clock.now();
+        // What a recovery needs if the process dies before the episode ends.
+        let start = recover::StartRecord {
+            meta: EpisodeMeta {
+                sim: cfg.sim,
+                schema_version: SCHEMA_VERSION,
+                complete: false,
+                index: Some(index),
+                start_time_s: t0.as_secs_f64(),
+                tracker: self.infos.0.clone(),
+                camera: self.infos.1.clone(),
+                ..Default::default()
+            },
+            config: cfg.clone(),
+            rate_hz,
+        };
+        if let Err(e) = frame_spool.begin_journal(&start) {
+            drop(frame_spool);
+            spool::remove(&spool_dir, index);
+            self.tracker = Some(tracker);
+            self.camera = Some(camera);
+            return Err(e);
+        }
         let stale_before = t0 - Duration::from_secs_f64(cfg.max_span_s.max(0.0));
         let cam_drops = drops.clone();
         let trk_drops = drops.clone();
@@ -694,7 +742,7 @@ where
                                 break;
                             }
                         };
-                        if let Err(e) = frame_spool.push(px).await {
+                        if let Err(e) = frame_spool.push(px, t, sequence, frame_shape).await {
                             spool_error = Some(e);
                             break;
                         }
@@ -721,7 +769,9 @@ where
                             // Buffered from before the episode: not part of it.
                             continue;
                         }
-                        poses.push(TimedPose { t_s: t, pose: p.value.pose, confidence: p.value.confidence });
+                        let tp = TimedPose { t_s: t, pose: p.value.pose, confidence: p.value.confidence };
+                        frame_spool.journal_pose(&tp);
+                        poses.push(tp);
                         let elapsed = self.clock.now().secs_since(t0);
                         if elapsed >= next_progress && elapsed > 0.1 {
                             next_progress = elapsed + 0.5;
@@ -748,11 +798,13 @@ where
         // Poses already queued arrived before the stop: keep them, they bracket the last frames.
         while let Ok(p) = prx.try_recv() {
             if pose_is_finite(&p.value.pose) {
-                poses.push(TimedPose {
+                let tp = TimedPose {
                     t_s: p.host.secs_since(t0) - cfg.tracker_latency_s,
                     pose: p.value.pose,
                     confidence: p.value.confidence,
-                });
+                };
+                frame_spool.journal_pose(&tp);
+                poses.push(tp);
             } else {
                 poses_invalid += 1;
             }

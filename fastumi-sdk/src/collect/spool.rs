@@ -21,6 +21,8 @@ use std::path::{Path, PathBuf};
 use bytes::Bytes;
 use serde::{Deserialize, Serialize};
 
+use super::recover::{self, PoseJournal};
+use super::sync::TimedPose;
 use crate::episode::{
     ChannelOrder, Episode, EpisodeMeta, FrameSource, ImageStack, QposLayout, Table, TrackerStream,
 };
@@ -32,8 +34,20 @@ pub fn spool_dir(out_dir: &Path) -> PathBuf {
     out_dir.join(".spool")
 }
 
-fn frames_path(spool: &Path, index: u64) -> PathBuf {
+pub(crate) fn frames_path(spool: &Path, index: u64) -> PathBuf {
     spool.join(format!("episode_{index}.frames"))
+}
+
+pub(crate) fn geometry_path(spool: &Path, index: u64) -> PathBuf {
+    spool.join(format!("episode_{index}.geometry"))
+}
+
+/// Size and channel order of a recording episode's frames, written with its first frame.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize)]
+pub(crate) struct Geometry {
+    pub(crate) width: u32,
+    pub(crate) height: u32,
+    pub(crate) order: ChannelOrder,
 }
 
 fn meta_path(spool: &Path, index: u64) -> PathBuf {
@@ -122,9 +136,14 @@ struct Written {
 /// runtime holds the clock, so a slow disk shows as low throughput, never as drops.
 pub(crate) struct FrameSpool {
     path: PathBuf,
-    tx: Option<std::sync::mpsc::SyncSender<Bytes>>,
+    spool: PathBuf,
+    index: u64,
+    tx: Option<std::sync::mpsc::SyncSender<(Bytes, f64, i64)>>,
     thread: Option<std::thread::JoinHandle<Result<Written>>>,
     codec: SpoolCodec,
+    /// The crash-recovery journal's tracker samples (see [`super::recover`]).
+    poses: Option<PoseJournal>,
+    geometry_written: bool,
 }
 
 impl FrameSpool {
@@ -138,7 +157,10 @@ impl FrameSpool {
         std::fs::create_dir_all(spool).map_err(|e| Error::io("creating", spool, e))?;
         let path = frames_path(spool, index);
         let mut file = std::fs::File::create(&path).map_err(|e| Error::io("creating", &path, e))?;
-        let (tx, rx) = std::sync::mpsc::sync_channel::<Bytes>(queue.max(1));
+        let ipath = recover::index_path(spool, index);
+        let mut index_file =
+            std::fs::File::create(&ipath).map_err(|e| Error::io("creating", &ipath, e))?;
+        let (tx, rx) = std::sync::mpsc::sync_channel::<(Bytes, f64, i64)>(queue.max(1));
         let p = path.clone();
         let thread = std::thread::Builder::new()
             .name("frame-spool".into())
@@ -146,7 +168,7 @@ impl FrameSpool {
                 let (mut scratch, mut stored, mut frames) = (Vec::new(), Vec::new(), 0u64);
                 // Ends when the recorder closes the queue; an error ends it early, which
                 // the recorder sees as a closed queue and then from `finish`.
-                for frame in rx {
+                for (frame, t_s, sequence) in rx {
                     let n = encode(codec, &frame, &mut scratch, &mut stored)?;
                     let bytes: &[u8] = match codec {
                         SpoolCodec::Raw => &frame,
@@ -154,6 +176,11 @@ impl FrameSpool {
                     };
                     file.write_all(bytes)
                         .map_err(|e| Error::io("spooling frames to", &p, e))?;
+                    // After the frame's bytes: a record names only a frame wholly written.
+                    let size = u32::try_from(n).unwrap_or(u32::MAX);
+                    index_file
+                        .write_all(&recover::frame_record(t_s, sequence, size))
+                        .map_err(|e| Error::io("spooling frames to", &ipath, e))?;
                     frames += 1;
                 }
                 Ok(Written {
@@ -165,18 +192,62 @@ impl FrameSpool {
             .map_err(|e| Error::io("starting the spool thread for", &path, e))?;
         Ok(FrameSpool {
             path,
+            spool: spool.to_path_buf(),
+            index,
             tx: Some(tx),
             thread: Some(thread),
             codec,
+            poses: None,
+            geometry_written: false,
         })
     }
 
-    /// Queues a frame; waits only when the queue is full (the disk is behind).
-    pub(crate) async fn push(&mut self, frame: Bytes) -> Result<()> {
+    /// Starts the crash-recovery journal (see [`super::recover`]): what is known at the
+    /// episode's start, and the file its tracker samples go to.
+    pub(crate) fn begin_journal(&mut self, start: &recover::StartRecord) -> Result<()> {
+        recover::write_start(&self.spool, self.index, start)?;
+        self.poses = Some(PoseJournal::create(&self.spool, self.index)?);
+        Ok(())
+    }
+
+    /// Journals one tracker sample. Best effort: a journal that cannot be written (full
+    /// disk) is dropped, which only costs the recovery of this episode if the process dies
+    /// before it ends; the frames and the finished episode do not depend on it.
+    pub(crate) fn journal_pose(&mut self, p: &TimedPose) {
+        if let Some(j) = self.poses.as_mut()
+            && j.push(p).is_err()
+        {
+            self.poses = None;
+        }
+    }
+
+    /// Queues a frame (receipt time `t_s` since the episode's start, camera `sequence`,
+    /// frame size and order `shape`); waits only when the queue is full (the disk is
+    /// behind).
+    pub(crate) async fn push(
+        &mut self,
+        frame: Bytes,
+        t_s: f64,
+        sequence: i64,
+        shape: Option<(u32, u32, ChannelOrder)>,
+    ) -> Result<()> {
+        if !self.geometry_written
+            && let Some((width, height, order)) = shape
+        {
+            let g = Geometry {
+                width,
+                height,
+                order,
+            };
+            let text = serde_json::to_vec(&g)
+                .map_err(|e| Error::invalid_data("spool geometry", e.to_string()))?;
+            crate::atomic::write_bytes(geometry_path(&self.spool, self.index), &text, false)?;
+            self.geometry_written = true;
+        }
         let Some(tx) = self.tx.as_ref() else {
             return Err(Error::invalid_data("spool", "already finished"));
         };
-        match tx.try_send(frame) {
+        match tx.try_send((frame, t_s, sequence)) {
             Ok(()) => return Ok(()),
             Err(std::sync::mpsc::TrySendError::Full(frame)) => {
                 let tx = tx.clone();
@@ -210,6 +281,8 @@ impl FrameSpool {
     /// Writes what is queued, fsyncs the file and says what it holds.
     pub(crate) async fn finish(mut self) -> Result<Spooled> {
         self.tx = None;
+        // The journal is not needed once the episode ends normally (its `.json` says it all).
+        self.poses = None;
         let written = self.join().await??;
         let path = self.path.clone();
         let file = written.file;
@@ -311,6 +384,8 @@ pub(crate) fn write_meta(
     if let Ok(d) = std::fs::File::open(spool) {
         let _ = d.sync_all();
     }
+    // Complete and durable: the crash-recovery journal has done its job.
+    remove_journal(spool, index);
     Ok(())
 }
 
@@ -492,8 +567,18 @@ pub fn load(spool: &Path, index: u64) -> Result<Episode> {
     Ok(ep)
 }
 
-/// Deletes a spool (after its HDF5 file is in place, or when it holds nothing).
+/// Deletes a spool (after its HDF5 file is in place, or when it holds nothing), journal
+/// included.
 pub(crate) fn remove(spool: &Path, index: u64) {
     let _ = std::fs::remove_file(meta_path(spool, index));
     let _ = std::fs::remove_file(frames_path(spool, index));
+    remove_journal(spool, index);
+}
+
+/// Deletes the crash-recovery journal of an episode whose spool is complete.
+pub(crate) fn remove_journal(spool: &Path, index: u64) {
+    let _ = std::fs::remove_file(recover::start_path(spool, index));
+    let _ = std::fs::remove_file(recover::index_path(spool, index));
+    let _ = std::fs::remove_file(recover::poses_path(spool, index));
+    let _ = std::fs::remove_file(geometry_path(spool, index));
 }

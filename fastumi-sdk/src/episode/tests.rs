@@ -61,7 +61,7 @@ fn round_trip_keeps_every_field() {
         },
     );
     write_episode(&path, &ep, &WriteOptions::default()).unwrap();
-    assert!(!super::hdf5::temp_path(&path).exists());
+    assert!(!super::temp_path(&path).exists());
     let back = read_episode(&path).unwrap();
     assert_eq!(back.images, ep.images);
     assert_eq!(back.step_time_s, ep.step_time_s);
