@@ -193,18 +193,20 @@ fn a_record_killed_at_twenty_points_loses_no_finished_episode() {
             r.read_all()
                 .unwrap_or_else(|err| panic!("point {point}: {name} is not whole: {err}"));
             let m = r.meta();
-            if ended.contains(&i) {
+            // An episode may have ended (spool complete) just before the kill and before
+            // the child printed that it had: then its file is a normal one.
+            if m.truncated.is_some() {
                 assert!(
-                    m.truncated.is_none(),
+                    !ended.contains(&i),
                     "point {point}: finished episode {i} came back truncated"
                 );
-                complete += 1;
-            } else {
                 assert!(
-                    m.truncated.is_some() && !m.complete,
-                    "point {point}: episode {i} was cut off but is not marked truncated"
+                    !m.complete,
+                    "point {point}: truncated episode {i} says complete"
                 );
                 truncated += 1;
+            } else {
+                complete += 1;
             }
             indices.push(i);
         }
@@ -214,13 +216,20 @@ fn a_record_killed_at_twenty_points_loses_no_finished_episode() {
                 "point {point}: finished episode {i} has no file (ended: {ended:?}, files: {indices:?}, lost: {lost_here:?})"
             );
         }
-        // At most the one episode being recorded at the kill can be cut off.
-        let cut: Vec<_> = indices
-            .iter()
-            .chain(&lost_here)
-            .filter(|i| !ended.contains(i))
-            .collect();
-        assert!(cut.len() <= 1, "point {point}: cut off {cut:?}");
+        // Episodes are numbered without gaps, and only the last can be cut off or lost.
+        let mut all: Vec<u64> = indices.iter().chain(&lost_here).copied().collect();
+        all.sort_unstable();
+        assert!(
+            all.iter().enumerate().all(|(k, &i)| k as u64 == i),
+            "point {point}: episodes {all:?}"
+        );
+        for &i in &lost_here {
+            assert_eq!(
+                Some(&i),
+                all.last(),
+                "point {point}: lost {i} is not the last"
+            );
+        }
         // Nothing complete is left spooled.
         let spool = out.join(".spool");
         if let Ok(rd) = std::fs::read_dir(&spool) {

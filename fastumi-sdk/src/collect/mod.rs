@@ -825,9 +825,10 @@ where
         let spooled = match spooled {
             Ok(n) => n,
             Err(e) => {
-                // The frames could not reach the disk (full disk): nothing durable to save.
+                // The frames could not reach the disk (full disk). What did reach it stays
+                // spooled with its journal: `fastumi recover` (or the next recorder, once
+                // there is space) turns it into a truncated episode.
                 self.next_index += 1;
-                spool::remove(&spool_dir, index);
                 return Err(e);
             }
         };
