@@ -13,7 +13,6 @@
 //! [`verbatim_blocker`] says why.
 
 use std::collections::BTreeMap;
-use std::fs::File;
 use std::path::Path;
 
 use hdf5_pure as h5;
@@ -91,16 +90,16 @@ pub fn write_with_source_images(
         )
     };
     let tmp = temp_path(dest);
-    let result = (|| -> Result<()> {
+    crate::atomic::write_with(dest, &tmp, fsync, |tmp| {
         // The latest format keeps the editor below bounded in memory (an older-format
         // file, e.g. h5py's default, would be mirrored whole in memory to be edited).
         let options = h5::RepackOptions::new()
             .drop_path(QPOS)
             .drop_path(ACTION)
             .with_libver_bounds(h5::LibVer::V110, h5::LibVer::V114);
-        h5::repack(source, &tmp, &options)
+        h5::repack(source, tmp, &options)
             .map_err(|e| Error::invalid_data(context(), format!("repack: {e}")))?;
-        let file = h5::File::open_rw(&tmp)
+        let file = h5::File::open_rw(tmp)
             .map_err(|e| Error::invalid_data(context(), format!("reopening for edit: {e}")))?;
         let edit =
             |what: &str, e: h5::Error| Error::invalid_data(context(), format!("{what}: {e}"));
@@ -117,20 +116,8 @@ pub fn write_with_source_images(
                 .set_attr(k, to_h5(v))
                 .map_err(|e| edit(&format!("root attribute {k}"), e))?;
         }
-        file.close().map_err(|e| edit("commit", e))?;
-        if fsync {
-            File::open(&tmp)
-                .and_then(|f| f.sync_all())
-                .map_err(|e| Error::io("syncing", &tmp, e))?;
-        }
-        Ok(())
-    })();
-    if let Err(e) = result {
-        let _ = std::fs::remove_file(&tmp);
-        return Err(e);
-    }
-    std::fs::rename(&tmp, dest).map_err(|e| Error::io("renaming into place", dest, e))?;
-    Ok(())
+        file.close().map_err(|e| edit("commit", e))
+    })
 }
 
 #[cfg(test)]

@@ -400,21 +400,18 @@ pub fn export_episodes(
             format!("{} already exists", out.display()),
         ));
     }
+    // The store is built under a temporary name and renamed to `out` only when complete
+    // (see `crate::atomic`), so a crash never leaves a store that looks finished.
     let dir_store = if opts.zip {
         let mut name = out.as_os_str().to_owned();
         name.push(".partial-dir");
         PathBuf::from(name)
     } else {
-        out.to_path_buf()
+        crate::atomic::temp_path(out)
     };
     if dir_store.exists() {
-        return Err(Error::config(
-            "--out",
-            format!(
-                "{} already exists (left by an earlier run?)",
-                dir_store.display()
-            ),
-        ));
+        // Left by a run that died: it was never the output.
+        std::fs::remove_dir_all(&dir_store).map_err(|e| Error::io("removing", &dir_store, e))?;
     }
     let mut sink = Sink::new(&dir_store, opts.size)?;
     let jobs = opts.jobs.max(1);
@@ -497,6 +494,7 @@ pub fn export_episodes(
         }
     });
     if let Some(e) = write_error {
+        let _ = std::fs::remove_dir_all(&dir_store);
         return Err(e);
     }
     let exported = outcomes.iter().filter(|o| o.error.is_none()).count();
@@ -515,10 +513,19 @@ pub fn export_episodes(
             format!("no episode could be exported ({first})"),
         ));
     }
-    sink.finish()?;
+    if let Err(e) = sink.finish() {
+        let _ = std::fs::remove_dir_all(&dir_store);
+        return Err(e);
+    }
     if opts.zip {
-        zip_directory_store(&dir_store, out)?;
-        std::fs::remove_dir_all(&dir_store).map_err(|e| Error::io("removing", &dir_store, e))?;
+        let tmp = crate::atomic::temp_path(out);
+        let zipped =
+            crate::atomic::write_with(out, &tmp, true, |tmp| zip_directory_store(&dir_store, tmp));
+        let _ = std::fs::remove_dir_all(&dir_store);
+        zipped?;
+    } else {
+        std::fs::rename(&dir_store, out).map_err(|e| Error::io("renaming into place", out, e))?;
+        crate::atomic::sync_parent(out);
     }
     Ok(ExportSummary {
         output: out.to_path_buf(),

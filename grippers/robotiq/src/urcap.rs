@@ -82,15 +82,8 @@ impl UrcapClient {
         let reply = self
             .exchange(&op, &line, |buf| get_reply_end(buf, name))
             .await?;
-        let mut parts = reply.split_whitespace();
-        match (
-            parts.next(),
-            parts.next().map(str::parse::<i64>),
-            parts.next(),
-        ) {
-            (Some(var), Some(Ok(v)), None) if var == name => Ok(v),
-            _ => Err(self.protocol(&op, format!("expected `{name} <int>`, got {reply:?}"))),
-        }
+        parse_get_reply(&reply, name)
+            .ok_or_else(|| self.protocol(&op, format!("expected `{name} <int>`, got {reply:?}")))
     }
 
     fn protocol(&self, op: &str, detail: String) -> RobotiqError {
@@ -155,6 +148,20 @@ impl UrcapClient {
     }
 }
 
+/// The value of a complete GET reply `<name> <int>` (surrounding blanks allowed), or `None`
+/// when the reply is anything else.
+pub fn parse_get_reply(reply: &str, name: &str) -> Option<i64> {
+    let mut parts = reply.split_whitespace();
+    match (
+        parts.next(),
+        parts.next().map(str::parse::<i64>),
+        parts.next(),
+    ) {
+        (Some(var), Some(Ok(v)), None) if var == name => Some(v),
+        _ => None,
+    }
+}
+
 fn skip_blank(buf: &[u8]) -> usize {
     buf.iter()
         .position(|b| !b.is_ascii_whitespace())
@@ -165,7 +172,7 @@ fn skip_blank(buf: &[u8]) -> usize {
 /// is buffered (the value is complete when the reply arrives in one segment, as it does).
 /// A reply that does not start with `NAME ` is complete as soon as that is clear, so a
 /// wrong answer is a protocol error rather than a wait for a newline that may not come.
-fn get_reply_end(buf: &[u8], name: &str) -> Option<usize> {
+pub fn get_reply_end(buf: &[u8], name: &str) -> Option<usize> {
     let start = skip_blank(buf);
     let rest = buf.get(start..)?;
     let prefix = format!("{name} ");
