@@ -135,9 +135,15 @@ fn mutate_once(rng: &mut Rng, data: &mut Vec<u8>, other: &[u8]) {
     data.truncate(MAX_INPUT);
 }
 
-/// A new input: a seed (or an earlier mutant) with 1 to 8 mutations stacked.
-pub fn mutant(rng: &mut Rng, pool: &[Vec<u8>]) -> Vec<u8> {
-    let mut data = pool.get(rng.below(pool.len())).cloned().unwrap_or_default();
+/// A new input: one of the first `seeds` entries of `pool` (the real samples) half of the
+/// time, any entry (an earlier mutant) otherwise, with 1 to 8 mutations stacked.
+pub fn mutant(rng: &mut Rng, pool: &[Vec<u8>], seeds: usize) -> Vec<u8> {
+    let base = if rng.below(2) == 0 {
+        rng.below(seeds.min(pool.len()))
+    } else {
+        rng.below(pool.len())
+    };
+    let mut data = pool.get(base).cloned().unwrap_or_default();
     let other = pool.get(rng.below(pool.len())).cloned().unwrap_or_default();
     for _ in 0..1 + rng.below(8) {
         mutate_once(rng, &mut data, &other);
@@ -162,12 +168,13 @@ pub fn run_one(target: &Target, data: &[u8]) -> Option<String> {
 pub fn fuzz(target: &Target, duration: Duration, max_cases: u64, seed: u64) -> Outcome {
     let mut rng = Rng::new(seed ^ fnv(target.name.as_bytes()));
     let seeds = (target.seeds)();
+    let n_seeds = seeds.len();
     let mut pool = seeds.clone();
     let mut out = Outcome::default();
     let start = Instant::now();
     let mut queue = seeds.into_iter();
     while out.cases < max_cases && start.elapsed() < duration {
-        let input = queue.next().unwrap_or_else(|| mutant(&mut rng, &pool));
+        let input = queue.next().unwrap_or_else(|| mutant(&mut rng, &pool, n_seeds));
         out.cases += 1;
         if let Some(msg) = run_one(target, &input) {
             if out.crashes.len() < MAX_CRASHES {
@@ -267,11 +274,11 @@ mod tests {
         let pool = vec![b"hello world".to_vec(), b"0123".to_vec()];
         let a: Vec<_> = {
             let mut r = Rng::new(9);
-            (0..50).map(|_| mutant(&mut r, &pool)).collect()
+            (0..50).map(|_| mutant(&mut r, &pool, 2)).collect()
         };
         let b: Vec<_> = {
             let mut r = Rng::new(9);
-            (0..50).map(|_| mutant(&mut r, &pool)).collect()
+            (0..50).map(|_| mutant(&mut r, &pool, 2)).collect()
         };
         assert_eq!(a, b);
         assert!(a.iter().any(|m| m != &pool[0] && m != &pool[1]));
