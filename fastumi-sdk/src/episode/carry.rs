@@ -122,6 +122,7 @@ pub fn write_with_source_images(
 
 #[cfg(test)]
 mod tests {
+    use std::fs::File;
     use std::io::{Read, Seek, SeekFrom};
 
     use super::*;

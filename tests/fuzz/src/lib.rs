@@ -174,7 +174,9 @@ pub fn fuzz(target: &Target, duration: Duration, max_cases: u64, seed: u64) -> O
     let start = Instant::now();
     let mut queue = seeds.into_iter();
     while out.cases < max_cases && start.elapsed() < duration {
-        let input = queue.next().unwrap_or_else(|| mutant(&mut rng, &pool, n_seeds));
+        let input = queue
+            .next()
+            .unwrap_or_else(|| mutant(&mut rng, &pool, n_seeds));
         out.cases += 1;
         if let Some(msg) = run_one(target, &input) {
             if out.crashes.len() < MAX_CRASHES {

@@ -88,7 +88,7 @@ fn hdf5_episode(data: &[u8]) {
     if let Ok(r) = EpisodeReader::open(&path) {
         let _ = r.layout();
         let _ = r.read_without_images();
-        if r.len() > 0 {
+        if !r.is_empty() {
             let _ = r.frame(0);
             let _ = r.frame(r.len() - 1);
         }
