@@ -7,6 +7,7 @@
 pub use fastumi_core::{clock, device, error, geometry, pacing, testing};
 
 pub mod aruco;
+pub mod atomic;
 pub mod collect;
 pub mod config;
 pub mod convert;

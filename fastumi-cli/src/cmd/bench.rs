@@ -33,6 +33,9 @@ enum What {
     Camera(super::bench_camera::Args),
     /// The Franka backend's 1 kHz stream against franka-sim on loopback.
     Franka(super::bench_franka::Args),
+    /// Record -> check -> convert -> replay for an hour on the simulated rig at real time,
+    /// sampling memory, open files and threads every minute.
+    Soak(super::soak::Args),
 }
 
 #[derive(Debug, clap::Args)]
@@ -67,6 +70,7 @@ pub fn run(args: Args) -> CmdResult {
         What::Mini(a) => super::bench_mini::run(a),
         What::Camera(a) => super::bench_camera::run(a),
         What::Franka(a) => super::bench_franka::run(a),
+        What::Soak(a) => super::soak::run(a),
     }
 }
 

@@ -21,8 +21,10 @@ use std::path::{Path, PathBuf};
 use bytes::Bytes;
 use serde::{Deserialize, Serialize};
 
+use super::recover::{self, PoseJournal};
+use super::sync::TimedPose;
 use crate::episode::{
-    ChannelOrder, Episode, EpisodeMeta, ImageStack, QposLayout, Table, TrackerStream,
+    ChannelOrder, Episode, EpisodeMeta, FrameSource, ImageStack, QposLayout, Table, TrackerStream,
 };
 use crate::error::{Error, Result};
 use crate::geometry::{pose_from_array, pose_to_array};
@@ -32,8 +34,20 @@ pub fn spool_dir(out_dir: &Path) -> PathBuf {
     out_dir.join(".spool")
 }
 
-fn frames_path(spool: &Path, index: u64) -> PathBuf {
+pub(crate) fn frames_path(spool: &Path, index: u64) -> PathBuf {
     spool.join(format!("episode_{index}.frames"))
+}
+
+pub(crate) fn geometry_path(spool: &Path, index: u64) -> PathBuf {
+    spool.join(format!("episode_{index}.geometry"))
+}
+
+/// Size and channel order of a recording episode's frames, written with its first frame.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize)]
+pub(crate) struct Geometry {
+    pub(crate) width: u32,
+    pub(crate) height: u32,
+    pub(crate) order: ChannelOrder,
 }
 
 fn meta_path(spool: &Path, index: u64) -> PathBuf {
@@ -122,9 +136,14 @@ struct Written {
 /// runtime holds the clock, so a slow disk shows as low throughput, never as drops.
 pub(crate) struct FrameSpool {
     path: PathBuf,
-    tx: Option<std::sync::mpsc::SyncSender<Bytes>>,
+    spool: PathBuf,
+    index: u64,
+    tx: Option<std::sync::mpsc::SyncSender<(Bytes, f64, i64)>>,
     thread: Option<std::thread::JoinHandle<Result<Written>>>,
     codec: SpoolCodec,
+    /// The crash-recovery journal's tracker samples (see [`super::recover`]).
+    poses: Option<PoseJournal>,
+    geometry_written: bool,
 }
 
 impl FrameSpool {
@@ -138,7 +157,10 @@ impl FrameSpool {
         std::fs::create_dir_all(spool).map_err(|e| Error::io("creating", spool, e))?;
         let path = frames_path(spool, index);
         let mut file = std::fs::File::create(&path).map_err(|e| Error::io("creating", &path, e))?;
-        let (tx, rx) = std::sync::mpsc::sync_channel::<Bytes>(queue.max(1));
+        let ipath = recover::index_path(spool, index);
+        let mut index_file =
+            std::fs::File::create(&ipath).map_err(|e| Error::io("creating", &ipath, e))?;
+        let (tx, rx) = std::sync::mpsc::sync_channel::<(Bytes, f64, i64)>(queue.max(1));
         let p = path.clone();
         let thread = std::thread::Builder::new()
             .name("frame-spool".into())
@@ -146,7 +168,7 @@ impl FrameSpool {
                 let (mut scratch, mut stored, mut frames) = (Vec::new(), Vec::new(), 0u64);
                 // Ends when the recorder closes the queue; an error ends it early, which
                 // the recorder sees as a closed queue and then from `finish`.
-                for frame in rx {
+                for (frame, t_s, sequence) in rx {
                     let n = encode(codec, &frame, &mut scratch, &mut stored)?;
                     let bytes: &[u8] = match codec {
                         SpoolCodec::Raw => &frame,
@@ -154,6 +176,11 @@ impl FrameSpool {
                     };
                     file.write_all(bytes)
                         .map_err(|e| Error::io("spooling frames to", &p, e))?;
+                    // After the frame's bytes: a record names only a frame wholly written.
+                    let size = u32::try_from(n).unwrap_or(u32::MAX);
+                    index_file
+                        .write_all(&recover::frame_record(t_s, sequence, size))
+                        .map_err(|e| Error::io("spooling frames to", &ipath, e))?;
                     frames += 1;
                 }
                 Ok(Written {
@@ -165,18 +192,62 @@ impl FrameSpool {
             .map_err(|e| Error::io("starting the spool thread for", &path, e))?;
         Ok(FrameSpool {
             path,
+            spool: spool.to_path_buf(),
+            index,
             tx: Some(tx),
             thread: Some(thread),
             codec,
+            poses: None,
+            geometry_written: false,
         })
     }
 
-    /// Queues a frame; waits only when the queue is full (the disk is behind).
-    pub(crate) async fn push(&mut self, frame: Bytes) -> Result<()> {
+    /// Starts the crash-recovery journal (see [`super::recover`]): what is known at the
+    /// episode's start, and the file its tracker samples go to.
+    pub(crate) fn begin_journal(&mut self, start: &recover::StartRecord) -> Result<()> {
+        recover::write_start(&self.spool, self.index, start)?;
+        self.poses = Some(PoseJournal::create(&self.spool, self.index)?);
+        Ok(())
+    }
+
+    /// Journals one tracker sample. Best effort: a journal that cannot be written (full
+    /// disk) is dropped, which only costs the recovery of this episode if the process dies
+    /// before it ends; the frames and the finished episode do not depend on it.
+    pub(crate) fn journal_pose(&mut self, p: &TimedPose) {
+        if let Some(j) = self.poses.as_mut()
+            && j.push(p).is_err()
+        {
+            self.poses = None;
+        }
+    }
+
+    /// Queues a frame (receipt time `t_s` since the episode's start, camera `sequence`,
+    /// frame size and order `shape`); waits only when the queue is full (the disk is
+    /// behind).
+    pub(crate) async fn push(
+        &mut self,
+        frame: Bytes,
+        t_s: f64,
+        sequence: i64,
+        shape: Option<(u32, u32, ChannelOrder)>,
+    ) -> Result<()> {
+        if !self.geometry_written
+            && let Some((width, height, order)) = shape
+        {
+            let g = Geometry {
+                width,
+                height,
+                order,
+            };
+            let text = serde_json::to_vec(&g)
+                .map_err(|e| Error::invalid_data("spool geometry", e.to_string()))?;
+            crate::atomic::write_bytes(geometry_path(&self.spool, self.index), &text, false)?;
+            self.geometry_written = true;
+        }
         let Some(tx) = self.tx.as_ref() else {
             return Err(Error::invalid_data("spool", "already finished"));
         };
-        match tx.try_send(frame) {
+        match tx.try_send((frame, t_s, sequence)) {
             Ok(()) => return Ok(()),
             Err(std::sync::mpsc::TrySendError::Full(frame)) => {
                 let tx = tx.clone();
@@ -210,6 +281,8 @@ impl FrameSpool {
     /// Writes what is queued, fsyncs the file and says what it holds.
     pub(crate) async fn finish(mut self) -> Result<Spooled> {
         self.tx = None;
+        // The journal is not needed once the episode ends normally (its `.json` says it all).
+        self.poses = None;
         let written = self.join().await??;
         let path = self.path.clone();
         let file = written.file;
@@ -315,46 +388,126 @@ pub(crate) fn write_meta(
     if let Ok(d) = std::fs::File::open(spool) {
         let _ = d.sync_all();
     }
+    // Complete and durable: the crash-recovery journal has done its job.
+    remove_journal(spool, index);
     Ok(())
 }
 
-/// Loads a complete spooled episode, images included (only its steps' frames).
-pub fn load(spool: &Path, index: u64) -> Result<Episode> {
-    let path = meta_path(spool, index);
-    let text = std::fs::read(&path).map_err(|e| Error::io("reading", &path, e))?;
-    let m: SpoolMeta = serde_json::from_slice(&text)
-        .map_err(|e| Error::invalid_data(path.display().to_string(), e.to_string()))?;
-    let fpath = frames_path(spool, index);
-    let mut images = ImageStack::new(m.width, m.height, m.order);
-    let fb = images.frame_bytes();
-    let mut file = std::fs::File::open(&fpath).map_err(|e| Error::io("opening", &fpath, e))?;
-    let size = file
-        .metadata()
-        .map_err(|e| Error::io("reading", &fpath, e))?
-        .len();
-    // Where each spooled frame starts and how long it is stored.
-    let spans: Vec<(u64, u64)> = match m.codec {
-        SpoolCodec::Raw => (0..m.frames)
-            .map(|k| (k.saturating_mul(fb as u64), fb as u64))
-            .collect(),
+/// The steps' frames of a complete spool, read from disk one at a time (the writer's
+/// [`FrameSource`]): what lets an episode of any length be written in the memory of one
+/// frame.
+#[derive(Debug)]
+pub struct SpoolFrames {
+    path: PathBuf,
+    file: std::fs::File,
+    /// Where each spooled frame starts and how long it is stored.
+    spans: Vec<(u64, u64)>,
+    /// Which spooled frames are the steps, in order.
+    kept: Vec<u64>,
+    codec: SpoolCodec,
+    width: u32,
+    height: u32,
+    order: ChannelOrder,
+    packed: Vec<u8>,
+}
+
+impl FrameSource for SpoolFrames {
+    fn width(&self) -> u32 {
+        self.width
+    }
+    fn height(&self) -> u32 {
+        self.height
+    }
+    fn order(&self) -> ChannelOrder {
+        self.order
+    }
+    fn len(&self) -> usize {
+        self.kept.len()
+    }
+    fn read_frame(&mut self, i: usize, out: &mut Vec<u8>) -> Result<()> {
+        let fb = self.width as usize * self.height as usize * 3;
+        let bad = |what: String| Error::invalid_data(self.path.display().to_string(), what);
+        let k = *self
+            .kept
+            .get(i)
+            .ok_or_else(|| bad(format!("step {i} of {}", self.kept.len())))?;
+        let &(at, n) = usize::try_from(k)
+            .ok()
+            .and_then(|k| self.spans.get(k))
+            .ok_or_else(|| bad(format!("step frame {k} of {} frames", self.spans.len())))?;
+        self.file
+            .seek(SeekFrom::Start(at))
+            .map_err(|e| Error::io("reading", &self.path, e))?;
+        out.resize(fb, 0);
+        match self.codec {
+            SpoolCodec::Raw => self
+                .file
+                .read_exact(out)
+                .map_err(|e| Error::io("reading", &self.path, e))?,
+            SpoolCodec::Lz4 => {
+                let n = usize::try_from(n).map_err(|_| bad(format!("frame {k}: {n} bytes")))?;
+                self.packed.resize(n, 0);
+                self.file
+                    .read_exact(&mut self.packed)
+                    .map_err(|e| Error::io("reading", &self.path, e))?;
+                let got = lz4_flex::block::decompress_into(&self.packed, out)
+                    .map_err(|e| bad(format!("spooled frame {k}: {e}")))?;
+                if got != fb {
+                    return Err(bad(format!(
+                        "spooled frame {k}: {got} bytes, expected {fb}"
+                    )));
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Where each of `frames` spooled frames starts and how long it is stored, checked against
+/// the frames file's size.
+fn frame_spans(
+    codec: SpoolCodec,
+    frames: u64,
+    stored: &[u32],
+    frame_bytes: u64,
+) -> std::result::Result<Vec<(u64, u64)>, String> {
+    match codec {
+        SpoolCodec::Raw => Ok((0..frames)
+            .map(|k| (k.saturating_mul(frame_bytes), frame_bytes))
+            .collect()),
         SpoolCodec::Lz4 => {
-            if m.stored.len() as u64 != m.frames {
-                return Err(Error::invalid_data(
-                    path.display().to_string(),
-                    format!("{} stored sizes for {} frames", m.stored.len(), m.frames),
-                ));
+            if stored.len() as u64 != frames {
+                return Err(format!("{} stored sizes for {frames} frames", stored.len()));
             }
             let mut at = 0u64;
-            m.stored
+            Ok(stored
                 .iter()
                 .map(|&n| {
                     let span = (at, u64::from(n));
                     at += u64::from(n);
                     span
                 })
-                .collect()
+                .collect())
         }
-    };
+    }
+}
+
+/// Opens a complete spooled episode: everything but the pixels (its `images` has the frame
+/// size and no data), and its steps' frames as a [`SpoolFrames`].
+pub fn open(spool: &Path, index: u64) -> Result<(Episode, SpoolFrames)> {
+    let path = meta_path(spool, index);
+    let text = std::fs::read(&path).map_err(|e| Error::io("reading", &path, e))?;
+    let m: SpoolMeta = serde_json::from_slice(&text)
+        .map_err(|e| Error::invalid_data(path.display().to_string(), e.to_string()))?;
+    let fpath = frames_path(spool, index);
+    let fb = m.width as u64 * m.height as u64 * 3;
+    let file = std::fs::File::open(&fpath).map_err(|e| Error::io("opening", &fpath, e))?;
+    let size = file
+        .metadata()
+        .map_err(|e| Error::io("reading", &fpath, e))?
+        .len();
+    let spans = frame_spans(m.codec, m.frames, &m.stored, fb)
+        .map_err(|e| Error::invalid_data(path.display().to_string(), e))?;
     let expected = spans.last().map(|(a, n)| a + n).unwrap_or(0);
     if size != expected {
         return Err(Error::invalid_data(
@@ -365,39 +518,11 @@ pub fn load(spool: &Path, index: u64) -> Result<Episode> {
             ),
         ));
     }
-    images.data = vec![0; m.kept.len() * fb];
-    let mut packed = Vec::new();
-    for (slot, &k) in images.data.chunks_exact_mut(fb.max(1)).zip(&m.kept) {
-        let Some(&(at, n)) = usize::try_from(k).ok().and_then(|k| spans.get(k)) else {
-            return Err(Error::invalid_data(
-                path.display().to_string(),
-                format!("step frame {k} of {} frames", m.frames),
-            ));
-        };
-        file.seek(SeekFrom::Start(at))
-            .map_err(|e| Error::io("reading", &fpath, e))?;
-        match m.codec {
-            SpoolCodec::Raw => file
-                .read_exact(slot)
-                .map_err(|e| Error::io("reading", &fpath, e))?,
-            SpoolCodec::Lz4 => {
-                packed.resize(n as usize, 0);
-                file.read_exact(&mut packed)
-                    .map_err(|e| Error::io("reading", &fpath, e))?;
-                let got = lz4_flex::block::decompress_into(&packed, slot).map_err(|e| {
-                    Error::invalid_data(
-                        fpath.display().to_string(),
-                        format!("spooled frame {k}: {e}"),
-                    )
-                })?;
-                if got != fb {
-                    return Err(Error::invalid_data(
-                        fpath.display().to_string(),
-                        format!("spooled frame {k}: {got} bytes, expected {fb}"),
-                    ));
-                }
-            }
-        }
+    if let Some(&k) = m.kept.iter().find(|&&k| k >= m.frames) {
+        return Err(Error::invalid_data(
+            path.display().to_string(),
+            format!("step frame {k} of {} frames", m.frames),
+        ));
     }
     let poses = m
         .tracker_poses
@@ -406,7 +531,7 @@ pub fn load(spool: &Path, index: u64) -> Result<Episode> {
         .collect::<Result<Vec<_>>>()?;
     let ep = Episode {
         meta: m.meta,
-        images,
+        images: ImageStack::new(m.width, m.height, m.order),
         qpos: Table::new(m.qpos_columns, m.qpos_layout, unbits(&m.qpos))?,
         action: Table::new(m.action_columns, m.qpos_layout, unbits(&m.action))?,
         step_time_s: unbits(&m.step_time_s),
@@ -420,12 +545,45 @@ pub fn load(spool: &Path, index: u64) -> Result<Episode> {
         extra: super::extra::from_spool(m.extra),
         ..Default::default()
     };
+    ep.validate_for_frames(m.width, m.height, m.kept.len())?;
+    let frames = SpoolFrames {
+        path: fpath,
+        file,
+        spans,
+        kept: m.kept,
+        codec: m.codec,
+        width: m.width,
+        height: m.height,
+        order: m.order,
+        packed: Vec::new(),
+    };
+    Ok((ep, frames))
+}
+
+/// Loads a complete spooled episode, images included (only its steps' frames).
+pub fn load(spool: &Path, index: u64) -> Result<Episode> {
+    let (mut ep, mut frames) = open(spool, index)?;
+    let mut frame = Vec::new();
+    for i in 0..frames.len() {
+        frames.read_frame(i, &mut frame)?;
+        ep.images.data.extend_from_slice(&frame);
+    }
     ep.validate()?;
     Ok(ep)
 }
 
-/// Deletes a spool (after its HDF5 file is in place, or when it holds nothing).
+/// Deletes a spool (after its HDF5 file is in place, or when it holds nothing), journal
+/// included.
 pub(crate) fn remove(spool: &Path, index: u64) {
     let _ = std::fs::remove_file(meta_path(spool, index));
     let _ = std::fs::remove_file(frames_path(spool, index));
+    remove_journal(spool, index);
+}
+
+/// Deletes the crash-recovery journal of an episode whose spool is complete.
+pub(crate) fn remove_journal(spool: &Path, index: u64) {
+    let _ = std::fs::remove_file(recover::start_path(spool, index));
+    let _ = std::fs::remove_file(recover::index_path(spool, index));
+    let _ = std::fs::remove_file(recover::poses_path(spool, index));
+    let _ = std::fs::remove_file(geometry_path(spool, index));
 }
