@@ -53,6 +53,8 @@ enum Command {
     CalibrateWidth(cmd::calibrate_width::Args),
     /// Execute a recorded episode on the simulated arm and report tracking and limits.
     Replay(cmd::replay::Args),
+    /// Run a learned policy (openpi server or ONNX model) on the arm through the execution loop.
+    Run(cmd::run::Args),
 }
 
 fn init_logging(verbose: u8) {
@@ -105,6 +107,7 @@ fn main() -> ExitCode {
         Command::Convert(args) => cmd::convert::run(args),
         Command::Export(args) => cmd::export::run(args),
         Command::Replay(args) => cmd::replay::run(args),
+        Command::Run(args) => cmd::run::run(args),
     };
     match result {
         Ok(code) => code,

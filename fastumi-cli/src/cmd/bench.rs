@@ -23,6 +23,8 @@ enum What {
     Xarm(super::bench_xarm::Args),
     /// The UR client against the UR simulator on loopback.
     Ur(super::bench_ur::Args),
+    /// Learned policies: ONNX inference, policy-server round trip, loop cycle under load.
+    Policy(super::bench_policy::Args),
 }
 
 #[derive(Debug, clap::Args)]
@@ -53,6 +55,7 @@ pub fn run(args: Args) -> CmdResult {
         What::Ik(a) => run_ik(a),
         What::Xarm(a) => super::bench_xarm::run(a),
         What::Ur(a) => super::bench_ur::run(a),
+        What::Policy(a) => super::bench_policy::run(a),
     }
 }
 

@@ -48,6 +48,7 @@ struct DemoReport {
     convert: Vec<super::demo_pipeline::ConvertRow>,
     export: Option<fastumi_sdk::umi_zarr::ExportSummary>,
     replay: Option<super::demo_pipeline::ReplayRow>,
+    policy: Option<super::demo_policy::PolicyRow>,
     out: Option<std::path::PathBuf>,
     wall_s: f64,
 }
@@ -161,7 +162,7 @@ pub fn run(args: Args) -> CmdResult {
         None
     };
     // Width, then conversion, on the files that were written.
-    let (width, convert, export, replay) = match &recorded {
+    let (width, convert, export, replay, policy) = match &recorded {
         Some((session, _, out)) => {
             let files: Vec<_> = session
                 .writes
@@ -178,9 +179,10 @@ pub fn run(args: Args) -> CmdResult {
                 .filter(|c| c.target == "tcp")
                 .find_map(|c| c.report.as_ref())
                 .map(|r| super::demo_pipeline::replay_stage(&r.output, &out.join("replay-plots")));
-            (width, convert, Some(export), replay)
+            let policy = super::demo_policy::policy_stage(&out.join("policy-plots"));
+            (width, convert, Some(export), replay, Some(policy))
         }
-        None => (Vec::new(), Vec::new(), None, None),
+        None => (Vec::new(), Vec::new(), None, None, None),
     };
     let ok = recorded
         .as_ref()
@@ -191,6 +193,12 @@ pub fn run(args: Args) -> CmdResult {
         && replay.as_ref().is_none_or(|r| {
             r.error.is_none()
                 && r.report
+                    .as_ref()
+                    .is_some_and(|rep| rep.execution.fault.is_none())
+        })
+        && policy.as_ref().is_none_or(|p| {
+            p.error.is_none()
+                && p.report
                     .as_ref()
                     .is_some_and(|rep| rep.execution.fault.is_none())
         });
@@ -212,6 +220,7 @@ pub fn run(args: Args) -> CmdResult {
             convert,
             export,
             replay,
+            policy,
             out,
             wall_s: wall.elapsed().as_secs_f64(),
         })?;
@@ -359,6 +368,9 @@ pub fn run(args: Args) -> CmdResult {
                     dir.display()
                 );
             }
+        }
+        if let Some(p) = &policy {
+            super::demo_policy::print_stage(p);
         }
         println!(
             "\nAll files are in {} ({} episodes of {:.1} s at {} px wide, chosen so the demo runs well under a minute on 2 cores; {:.1} s of wall time in all).",

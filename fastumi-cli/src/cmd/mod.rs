@@ -2,6 +2,7 @@
 
 pub mod bench;
 pub mod bench_arm;
+pub mod bench_policy;
 pub mod bench_ur;
 pub mod bench_xarm;
 pub mod calibrate_width;
@@ -9,6 +10,7 @@ pub mod check;
 pub mod convert;
 pub mod demo;
 pub mod demo_pipeline;
+pub mod demo_policy;
 pub mod devices;
 pub mod export;
 pub mod fk;
@@ -16,6 +18,7 @@ pub mod ik;
 pub mod inspect;
 pub mod record;
 pub mod replay;
+pub mod run;
 pub mod sim;
 pub mod sim_robotiq;
 pub mod sim_ur;

@@ -1,0 +1,153 @@
+//! `fastumi run` end to end on the simulated xArm 6: a local ONNX model, an openpi-protocol
+//! server (the Python peer built on openpi-client, `$FASTUMI_OPENPI_PYTHON`), and the
+//! refusals that come before anything moves.
+
+#![allow(clippy::unwrap_used)]
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("fastumi-run-cli-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// Real-time runs on a CI machine shared with other builds: a cycle may start tens of ms
+/// late without that being what these tests check (the loop's own tests check deadlines).
+fn relaxed_loop(dir: &Path) -> String {
+    let p = dir.join("execution.toml");
+    std::fs::write(&p, "[safety]\ndeadline_tolerance_periods = 250.0\n").unwrap();
+    p.display().to_string()
+}
+
+fn fastumi(args: &[&str], cwd: &Path) -> (bool, String, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_fastumi"))
+        .args(args)
+        .current_dir(cwd)
+        .output()
+        .unwrap();
+    (
+        out.status.success(),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+/// The run's JSON report, checked to have run clean with `min_chunks` chunks at least.
+fn assert_clean_run(ok: bool, stdout: &str, stderr: &str, min_chunks: u64) -> serde_json::Value {
+    assert!(ok, "stdout:\n{stdout}\nstderr:\n{stderr}");
+    let v: serde_json::Value = serde_json::from_str(stdout).unwrap();
+    let e = &v["report"]["execution"];
+    assert!(e["fault"].is_null(), "{}", e["fault"]);
+    assert!(e["chunks"].as_u64().unwrap() >= min_chunks, "{e}");
+    assert_eq!(v["report"]["robot"], "xarm6");
+    for r in e["peak_ratio"].as_array().unwrap() {
+        assert!(r.as_f64().unwrap() <= 1.0 + 1e-6, "{e}");
+    }
+    v
+}
+
+#[test]
+fn an_onnx_model_drives_the_simulated_xarm6() {
+    let dir = tmp("onnx");
+    let model = dir.join("demo_policy.onnx");
+    std::fs::write(&model, fastumi_policy::DEMO_POLICY_ONNX).unwrap();
+    let (ok, out, err) = fastumi(
+        &[
+            "run",
+            "--policy",
+            model.to_str().unwrap(),
+            "--duration",
+            "2",
+            "--execution-config",
+            &relaxed_loop(&dir),
+            "--json",
+        ],
+        &dir,
+    );
+    let v = assert_clean_run(ok, &out, &err, 5);
+    assert!(v["report"]["inferences"].as_u64().unwrap() >= 5);
+}
+
+#[test]
+fn an_openpi_server_drives_the_simulated_xarm6_with_camera_images() {
+    let Some(python) = fastumi_policy::interop::python_from(
+        "FASTUMI_OPENPI_PYTHON",
+        &["openpi_client", "websockets"],
+    ) else {
+        return;
+    };
+    let dir = tmp("openpi");
+    // A small simulated camera keeps real-time rendering cheap on a loaded machine.
+    let rig = dir.join("rig.toml");
+    std::fs::write(
+        &rig,
+        "name = \"run-test\"\n[camera]\nbackend = \"sim\"\n[camera.settings]\nwidth = 640\nheight = 360\nrate_hz = 30.0\nformat = \"bgr8\"\n",
+    )
+    .unwrap();
+    // Each chunk moves 2 mm per step along x from where the arm is.
+    let server = fastumi_policy::interop::openpi_server(&python, &["--mode", "chunk", "--horizon", "10", "--step", "0.002"]);
+    let url = format!("ws://127.0.0.1:{}", server.port);
+    let (ok, out, err) = fastumi(
+        &[
+            "run",
+            "--policy",
+            &url,
+            "--rig",
+            rig.to_str().unwrap(),
+            "--duration",
+            "2",
+            "--execution-config",
+            &relaxed_loop(&dir),
+            "--json",
+        ],
+        &dir,
+    );
+    let v = assert_clean_run(ok, &out, &err, 3);
+    assert!(v["report"]["tracking_mm"]["p50"].as_f64().unwrap() < 10.0, "{v}");
+
+    // The server's error stops the arm, named.
+    let failing = fastumi_policy::interop::openpi_server(&python, &["--mode", "error"]);
+    let url = format!("ws://127.0.0.1:{}", failing.port);
+    let (ok, out, err) = fastumi(
+        &[
+            "run",
+            "--policy",
+            &url,
+            "--rig",
+            rig.to_str().unwrap(),
+            "--duration",
+            "2",
+            "--execution-config",
+            &relaxed_loop(&dir),
+            "--json",
+        ],
+        &dir,
+    );
+    assert!(!ok, "{out}");
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap_or_else(|_| panic!("{out}\n{err}"));
+    let fault = v["report"]["execution"]["fault"].as_str().unwrap();
+    assert!(fault.contains("reported an error") && fault.contains("ValueError"), "{fault}");
+}
+
+#[test]
+fn a_missing_model_or_one_with_other_inputs_is_refused_before_anything_moves() {
+    let dir = tmp("refused");
+    let (ok, _, err) = fastumi(&["run", "--policy", "missing.onnx", "--duration", "1"], &dir);
+    assert!(!ok);
+    assert!(err.contains("missing.onnx") && err.contains("no such file"), "{err}");
+    let model = dir.join("demo_policy.onnx");
+    std::fs::write(&model, fastumi_policy::DEMO_POLICY_ONNX).unwrap();
+    let cfg = dir.join("policy.toml");
+    std::fs::write(&cfg, "rate_hz = 10.0\n[state]\nkey = \"obs\"\nparts = [\"tcp\", \"gripper\"]\n[action]\nlayout = \"tcp\"\n").unwrap();
+    let (ok, out, err) = fastumi(
+        &["run", "--policy", model.to_str().unwrap(), "--policy-config", cfg.to_str().unwrap(), "--duration", "1"],
+        &dir,
+    );
+    assert!(!ok);
+    assert!(err.contains("\"obs\"") && err.contains("\"state\""), "{err}");
+    // Nothing ran: no report.
+    assert!(!out.contains("cycles"), "{out}");
+}
