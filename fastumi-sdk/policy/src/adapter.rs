@@ -87,10 +87,10 @@ impl Adapter {
     /// The inputs for `obs`. `MissingObservation` when the spec needs something the
     /// observation does not have yet (no camera frame, no gripper reading).
     pub fn inputs(&mut self, obs: &Observation) -> Result<Inputs> {
-        let state = match &self.spec.state {
+        let state = match self.spec.state.clone() {
             Some(s) => {
                 let v = self.state(obs, &s.parts)?;
-                Some((s.key.clone(), NdArray::from_f32(vec![v.len()], &v)))
+                Some((s.key, NdArray::from_f32(vec![v.len()], &v)))
             }
             None => None,
         };

@@ -265,7 +265,7 @@ mod tests {
             e[2].1 = Value::from(">f4");
         }
         assert!(NdArray::from_value(&b).unwrap_err().contains(">f4"));
-        assert!(unpack(&[0xc1]).is_err());
+        assert!(unpack(&[0x92, 0x01]).unwrap_err().contains("not msgpack"));
         assert!(unpack(&[0x01, 0x02]).unwrap_err().contains("after"));
     }
 }

@@ -19,6 +19,8 @@ use std::time::Instant;
 use async_trait::async_trait;
 use fastumi_sdk::execution::{Observation, Policy, PolicyOutput};
 use tract_onnx::prelude::*;
+use tract_onnx::prelude::tract_data::internal::DimLike;
+use tract_onnx::tract_hir::infer::Factoid;
 
 use crate::adapter::{Adapter, Inputs};
 use crate::error::{PolicyError, Result};

@@ -16,7 +16,7 @@ use fastumi_sdk::clock::{Clock, Timestamp};
 use fastumi_sdk::device::{Arm, ArmModel, Camera, Gripper, GripperProfile};
 use fastumi_sdk::execution::{
     ExecutionConfig, ExecutionFault, ExecutionReport, Executor, LoopKinematics, Observation,
-    Percentiles, Policy, PolicyOutput, ReplaySeries,
+    Percentiles, Policy, PolicyOutput, ReplaySeries, TcpKinematics,
 };
 use fastumi_sdk::geometry::Pose;
 use fastumi_sdk::kinematics::{IkOptions, Kinematics};

@@ -234,7 +234,7 @@ fn a_server_that_stalls_past_the_chunks_end_leaves_the_arm_holding_then_stops_it
 #[test]
 fn nan_or_wrong_shaped_actions_are_refused_and_the_arm_stopped() {
     for bad in ["nan", "shape"] {
-        let (report, _, stops) = run_against(move |_| {
+        let (report, commands, stops) = run_against(move |_| {
             let (shape, values) = match bad {
                 "nan" => (vec![3, 8], {
                     let mut v = vec![0.0f32; 24];
@@ -258,6 +258,14 @@ fn nan_or_wrong_shaped_actions_are_refused_and_the_arm_stopped() {
         };
         assert!(fault.contains(want), "{bad}: {fault}");
         assert!(stops >= 1, "{bad}: the arm was stopped");
-        assert_eq!(report.execution.chunks, 0, "{bad}: nothing was executed");
+        // Nothing was executed: no chunk came through, the arm never left its start.
+        assert_eq!(report.inferences, 0, "{bad}");
+        let first = &commands[0].1;
+        assert!(
+            commands
+                .iter()
+                .all(|(_, q)| q.iter().zip(first).all(|(a, b)| (a - b).abs() < 1e-9)),
+            "{bad}: the arm moved"
+        );
     }
 }

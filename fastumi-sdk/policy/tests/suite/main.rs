@@ -1,0 +1,8 @@
+//! The crate's integration tests, one binary (each test binary links tract; one link instead
+//! of five keeps the suite quick to build).
+
+mod adapters_roundtrip;
+mod interop_onnxruntime;
+mod interop_openpi;
+mod onnx_policy;
+mod openpi_loopback;
