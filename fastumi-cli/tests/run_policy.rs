@@ -88,7 +88,10 @@ fn an_openpi_server_drives_the_simulated_xarm6_with_camera_images() {
     )
     .unwrap();
     // Each chunk moves 2 mm per step along x from where the arm is.
-    let server = fastumi_policy::interop::openpi_server(&python, &["--mode", "chunk", "--horizon", "10", "--step", "0.002"]);
+    let server = fastumi_policy::interop::openpi_server(
+        &python,
+        &["--mode", "chunk", "--horizon", "10", "--step", "0.002"],
+    );
     let url = format!("ws://127.0.0.1:{}", server.port);
     let (ok, out, err) = fastumi(
         &[
@@ -106,7 +109,10 @@ fn an_openpi_server_drives_the_simulated_xarm6_with_camera_images() {
         &dir,
     );
     let v = assert_clean_run(ok, &out, &err, 3);
-    assert!(v["report"]["tracking_mm"]["p50"].as_f64().unwrap() < 10.0, "{v}");
+    assert!(
+        v["report"]["tracking_mm"]["p50"].as_f64().unwrap() < 10.0,
+        "{v}"
+    );
 
     // The server's error stops the arm, named.
     let failing = fastumi_policy::interop::openpi_server(&python, &["--mode", "error"]);
@@ -127,27 +133,48 @@ fn an_openpi_server_drives_the_simulated_xarm6_with_camera_images() {
         &dir,
     );
     assert!(!ok, "{out}");
-    let v: serde_json::Value = serde_json::from_str(&out).unwrap_or_else(|_| panic!("{out}\n{err}"));
+    let v: serde_json::Value =
+        serde_json::from_str(&out).unwrap_or_else(|_| panic!("{out}\n{err}"));
     let fault = v["report"]["execution"]["fault"].as_str().unwrap();
-    assert!(fault.contains("reported an error") && fault.contains("ValueError"), "{fault}");
+    assert!(
+        fault.contains("reported an error") && fault.contains("ValueError"),
+        "{fault}"
+    );
 }
 
 #[test]
 fn a_missing_model_or_one_with_other_inputs_is_refused_before_anything_moves() {
     let dir = tmp("refused");
-    let (ok, _, err) = fastumi(&["run", "--policy", "missing.onnx", "--duration", "1"], &dir);
+    let (ok, _, err) = fastumi(
+        &["run", "--policy", "missing.onnx", "--duration", "1"],
+        &dir,
+    );
     assert!(!ok);
-    assert!(err.contains("missing.onnx") && err.contains("no such file"), "{err}");
+    assert!(
+        err.contains("missing.onnx") && err.contains("no such file"),
+        "{err}"
+    );
     let model = dir.join("demo_policy.onnx");
     std::fs::write(&model, fastumi_policy::DEMO_POLICY_ONNX).unwrap();
     let cfg = dir.join("policy.toml");
     std::fs::write(&cfg, "rate_hz = 10.0\n[state]\nkey = \"obs\"\nparts = [\"tcp\", \"gripper\"]\n[action]\nlayout = \"tcp\"\n").unwrap();
     let (ok, out, err) = fastumi(
-        &["run", "--policy", model.to_str().unwrap(), "--policy-config", cfg.to_str().unwrap(), "--duration", "1"],
+        &[
+            "run",
+            "--policy",
+            model.to_str().unwrap(),
+            "--policy-config",
+            cfg.to_str().unwrap(),
+            "--duration",
+            "1",
+        ],
         &dir,
     );
     assert!(!ok);
-    assert!(err.contains("\"obs\"") && err.contains("\"state\""), "{err}");
+    assert!(
+        err.contains("\"obs\"") && err.contains("\"state\""),
+        "{err}"
+    );
     // Nothing ran: no report.
     assert!(!out.contains("cycles"), "{out}");
 }

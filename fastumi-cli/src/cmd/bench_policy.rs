@@ -101,7 +101,11 @@ pub fn run(a: Args) -> CmdResult {
         if let Some(c) = r.control_loop.get(1) {
             println!(
                 "\ntarget: cycle compute p99 <= 100 us while the ACT-sized model infers: {} ({:.1} us)",
-                if c.compute_us.p99 <= 100.0 { "met" } else { "NOT met" },
+                if c.compute_us.p99 <= 100.0 {
+                    "met"
+                } else {
+                    "NOT met"
+                },
                 c.compute_us.p99
             );
         }

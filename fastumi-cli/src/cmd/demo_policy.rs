@@ -8,7 +8,9 @@ use std::time::Duration;
 
 use fastumi_policy::onnx_build::{DEMO_GOAL_XYZ_M, DEMO_RATE_HZ};
 use fastumi_policy::session::{RunBounds, default_start_joints, tcp_kinematics};
-use fastumi_policy::{Adapter, OnnxModel, OnnxPolicy, PolicySpec, RunReport, SimDevices, run_on_sim};
+use fastumi_policy::{
+    Adapter, OnnxModel, OnnxPolicy, PolicySpec, RunReport, SimDevices, run_on_sim,
+};
 use fastumi_sdk::execution::{ExecutionConfig, plot::plot_replay};
 use fastumi_sdk::kinematics::robots;
 use fastumi_sdk::sim::ScenarioConfig;

@@ -166,7 +166,10 @@ pub fn run(args: Args) -> CmdResult {
             }
             let policy = OpenPiPolicy::new(client, adapter);
             let stats = policy.stats();
-            drive(&devices, policy, stats, &label, config, bounds, stop_tx, args.json).await
+            drive(
+                &devices, policy, stats, &label, config, bounds, stop_tx, args.json,
+            )
+            .await
         } else {
             let policy = OnnxPolicy::load(Path::new(&args.policy), adapter)?;
             if !args.json {
@@ -177,7 +180,10 @@ pub fn run(args: Args) -> CmdResult {
                 );
             }
             let stats = policy.stats();
-            drive(&devices, policy, stats, &label, config, bounds, stop_tx, args.json).await
+            drive(
+                &devices, policy, stats, &label, config, bounds, stop_tx, args.json,
+            )
+            .await
         }
     })?;
     let plots = match &args.plot {
@@ -221,7 +227,9 @@ async fn drive<P: Policy + 'static>(
     let clock = MonotonicClock::new();
     let ctrl_c = tokio::spawn(async move {
         if tokio::signal::ctrl_c().await.is_ok() {
-            eprintln!("\nCtrl-C: stopping (the arm finishes the planned actions and comes to rest)");
+            eprintln!(
+                "\nCtrl-C: stopping (the arm finishes the planned actions and comes to rest)"
+            );
             let _ = stop_tx.send(true);
         }
     });
@@ -248,16 +256,7 @@ async fn drive<P: Policy + 'static>(
             }
         })
     };
-    let r = run_on_sim(
-        devices,
-        policy,
-        &stats,
-        label,
-        clock,
-        config,
-        bounds,
-    )
-    .await;
+    let r = run_on_sim(devices, policy, &stats, label, clock, config, bounds).await;
     progress.abort();
     ctrl_c.abort();
     r

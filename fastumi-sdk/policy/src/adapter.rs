@@ -325,10 +325,13 @@ mod tests {
     fn obs(tcp: Pose) -> Observation {
         let t = Timestamp::from_secs_f64(1.0);
         Observation {
-            joints: Stamped::new(t, JointState {
-                positions: vec![0.1; 6],
-                velocities: None,
-            }),
+            joints: Stamped::new(
+                t,
+                JointState {
+                    positions: vec![0.1; 6],
+                    velocities: None,
+                },
+            ),
             tcp: Stamped::new(t, tcp),
             gripper_width_m: Some(Stamped::new(t, 0.04)),
             frame: None,
@@ -415,7 +418,11 @@ mod tests {
         let a = Adapter::new(spec(ActionLayout::RelTcpWindow), 6, 0.08).unwrap();
         let here = pose_from_xyz_rpy([0.4, 0.0, 0.3], [std::f64::consts::PI, 0.0, 0.0]);
         let c = a
-            .chunk(&obs(here), &[0.01, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 1.0], &[1, 8])
+            .chunk(
+                &obs(here),
+                &[0.01, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 1.0],
+                &[1, 8],
+            )
             .unwrap();
         assert_eq!(c.reference, Some(here));
         assert!((c.actions[0].gripper_width_m - 0.08).abs() < 1e-12);

@@ -245,9 +245,11 @@ async fn round_trips(n: usize, adapter: &mut Adapter, obs: &Observation) -> Resu
         Value::from("actions"),
         NdArray::from_f32(vec![16, 8], &[0.5; 128]).to_value(),
     )]);
-    let server = serve_openpi(Value::Map(vec![]), move |_| ServerReply::Value(reply.clone()))
-        .await
-        .map_err(|e| PolicyError::Inference(format!("loopback server: {e}")))?;
+    let server = serve_openpi(Value::Map(vec![]), move |_| {
+        ServerReply::Value(reply.clone())
+    })
+    .await
+    .map_err(|e| PolicyError::Inference(format!("loopback server: {e}")))?;
     let mut client = OpenPiClient::connect(&server.url(), ClientOptions::default()).await?;
     client.infer_bytes(bytes.clone()).await?;
     let mut openpi = Vec::with_capacity(n);
@@ -321,8 +323,7 @@ impl Policy for Loaded {
             tokio::task::spawn_blocking(move || model.run(&inputs))
                 .await
                 .map_err(|e| PolicyError::Inference(e.to_string()))??;
-            self.count
-                .fetch_add(1, std::sync::atomic::Ordering::SeqCst);
+            self.count.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
         }
         self.inner.infer(obs).await
     }

@@ -94,9 +94,7 @@ impl PolicyError {
             PolicyError::Config { .. } => ErrorKind::Config,
             PolicyError::Model { .. } | PolicyError::ModelMismatch { .. } => ErrorKind::Config,
             PolicyError::Inference(_) => ErrorKind::DeviceFault,
-            PolicyError::Connection { .. } | PolicyError::OutOfStep { .. } => {
-                ErrorKind::Connection
-            }
+            PolicyError::Connection { .. } | PolicyError::OutOfStep { .. } => ErrorKind::Connection,
             PolicyError::Server { .. } => ErrorKind::DeviceFault,
             PolicyError::Malformed { .. } => ErrorKind::Protocol,
             PolicyError::BadActions(_) | PolicyError::MissingObservation(_) => {

@@ -37,7 +37,9 @@ pub fn python_from(var: &str, modules: &[&str]) -> Option<PathBuf> {
 
 /// A peer script of `peers/`.
 pub fn peer(name: &str) -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("peers").join(name)
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("peers")
+        .join(name)
 }
 
 /// A child process killed when dropped.

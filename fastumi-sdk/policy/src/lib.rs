@@ -18,8 +18,8 @@ pub use adapter::Adapter;
 pub use error::{PolicyError, policy_error_of};
 pub use onnx::{OnnxModel, OnnxPolicy};
 pub use openpi::{ClientOptions, OpenPiClient, OpenPiPolicy};
-pub use spec::{ActionLayout, PolicySpec, StatePart};
 pub use session::{Bounded, RunBounds, RunReport, SimDevices, run_on_sim, run_policy};
+pub use spec::{ActionLayout, PolicySpec, StatePart};
 pub use stats::PolicyStats;
 
 /// The demo policy `fastumi demo` runs (made by `examples/make_demo_policy.rs`).

@@ -259,7 +259,11 @@ mod tests {
         if let Value::Map(e) = &mut a {
             e[1].1 = Value::Binary(vec![0; 7]);
         }
-        assert!(NdArray::from_value(&a).unwrap_err().contains("7 data bytes"));
+        assert!(
+            NdArray::from_value(&a)
+                .unwrap_err()
+                .contains("7 data bytes")
+        );
         let mut b = NdArray::from_f32(vec![1], &[1.0]).to_value();
         if let Value::Map(e) = &mut b {
             e[2].1 = Value::from(">f4");

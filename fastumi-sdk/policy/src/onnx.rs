@@ -18,8 +18,8 @@ use std::time::Instant;
 
 use async_trait::async_trait;
 use fastumi_sdk::execution::{Observation, Policy, PolicyOutput};
-use tract_onnx::prelude::*;
 use tract_onnx::prelude::tract_data::internal::DimLike;
+use tract_onnx::prelude::*;
 use tract_onnx::tract_hir::infer::Factoid;
 
 use crate::adapter::{Adapter, Inputs};
@@ -90,7 +90,12 @@ impl OnnxModel {
         let dof = adapter.dof();
         let mut wanted: Vec<(String, Vec<usize>, DatumType, bool)> = Vec::new();
         if let Some(s) = &spec.state {
-            wanted.push((s.key.clone(), vec![spec.state_columns(dof)], f32::datum_type(), true));
+            wanted.push((
+                s.key.clone(),
+                vec![spec.state_columns(dof)],
+                f32::datum_type(),
+                true,
+            ));
         }
         if let Some(i) = &spec.image {
             let s = i.size as usize;
@@ -104,7 +109,10 @@ impl OnnxModel {
             };
             wanted.push((i.key.clone(), shape, dt, false));
         }
-        let inputs = model.input_outlets().map_err(|e| model_err(path, e))?.to_vec();
+        let inputs = model
+            .input_outlets()
+            .map_err(|e| model_err(path, e))?
+            .to_vec();
         let names: Vec<String> = inputs
             .iter()
             .map(|o| model.node(o.node).name.clone())
@@ -181,7 +189,10 @@ impl OnnxModel {
             });
         }
         let key = &spec.action.key;
-        let outputs = model.output_outlets().map_err(|e| model_err(path, e))?.to_vec();
+        let outputs = model
+            .output_outlets()
+            .map_err(|e| model_err(path, e))?
+            .to_vec();
         let labels: Vec<String> = outputs
             .iter()
             .map(|o| {
@@ -245,7 +256,11 @@ impl OnnxModel {
     pub fn run(&self, inputs: &Inputs) -> Result<(Vec<f64>, Vec<usize>)> {
         let mut tensors: TVec<TValue> = tvec![];
         for slot in &self.slots {
-            let fed = if slot.is_state { &inputs.state } else { &inputs.image };
+            let fed = if slot.is_state {
+                &inputs.state
+            } else {
+                &inputs.image
+            };
             let (_, a) = fed.as_ref().ok_or_else(|| {
                 PolicyError::Inference(format!("nothing to feed input {:?}", slot.name))
             })?;

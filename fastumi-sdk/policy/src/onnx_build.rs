@@ -291,7 +291,13 @@ pub fn demo_policy(goal_xyz_m: [f64; 3], goal_gripper: f64) -> Vec<u8> {
 
 /// A small MLP policy with random weights: `state` (1, `state`) -> two hidden layers of
 /// `hidden` with ReLU -> `actions` (1, `horizon`, `action`).
-pub fn mlp_policy(state: usize, hidden: usize, horizon: usize, action: usize, seed: u64) -> Vec<u8> {
+pub fn mlp_policy(
+    state: usize,
+    hidden: usize,
+    horizon: usize,
+    action: usize,
+    seed: u64,
+) -> Vec<u8> {
     let mut rng = Weights::new(seed);
     let mut g = GraphBuilder::new("mlp_policy");
     let x = g.input_f32("state", &[1, state]);

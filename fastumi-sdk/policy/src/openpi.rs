@@ -174,9 +174,9 @@ impl OpenPiClient {
         }
         let url = self.url.clone();
         if self.ws.is_none() {
-            return Err(self.lost(
-                "not connected (an earlier error closed the link; reconnect to go on)",
-            ));
+            return Err(
+                self.lost("not connected (an earlier error closed the link; reconnect to go on)")
+            );
         }
         let Some(ws) = self.ws.as_mut() else {
             return Err(self.lost("not connected"));
@@ -185,10 +185,12 @@ impl OpenPiClient {
         let result = async {
             ws.send(Message::Binary(observation.into()))
                 .await
-                .map_err(|e| fastumi_sdk::Error::from(PolicyError::Connection {
-                    url: url.clone(),
-                    reason: format!("send: {e}"),
-                }))?;
+                .map_err(|e| {
+                    fastumi_sdk::Error::from(PolicyError::Connection {
+                        url: url.clone(),
+                        reason: format!("send: {e}"),
+                    })
+                })?;
             next_message(ws, &url).await
         }
         .await;

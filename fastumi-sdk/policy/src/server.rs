@@ -72,7 +72,10 @@ pub async fn serve_echo() -> std::io::Result<LoopbackServer> {
     serve(None, None).await
 }
 
-async fn serve(metadata: Option<Value>, handler: Option<Handler>) -> std::io::Result<LoopbackServer> {
+async fn serve(
+    metadata: Option<Value>,
+    handler: Option<Handler>,
+) -> std::io::Result<LoopbackServer> {
     let listener = TcpListener::bind(("127.0.0.1", 0)).await?;
     let addr = listener.local_addr()?;
     let headers = Arc::new(Mutex::new(Vec::new()));

@@ -20,7 +20,9 @@ use fastumi_sdk::execution::{
 };
 use fastumi_sdk::geometry::Pose;
 use fastumi_sdk::kinematics::{IkOptions, Kinematics};
-use fastumi_sdk::sim::{Scenario, ScenarioConfig, SimArm, SimArmConfig, SimCamera, SimCameraConfig, SimGripper};
+use fastumi_sdk::sim::{
+    Scenario, ScenarioConfig, SimArm, SimArmConfig, SimCamera, SimCameraConfig, SimGripper,
+};
 use nalgebra::{Translation3, UnitQuaternion};
 use serde::Serialize;
 use tokio::sync::watch;
@@ -187,9 +189,7 @@ where
     let t0 = report.trace.first().map(|r| r.at).unwrap_or_default();
     let mut prev: Option<&Vec<f64>> = None;
     for rec in &report.trace {
-        series
-            .arm_commands
-            .push((rec.at, rec.commanded.clone()));
+        series.arm_commands.push((rec.at, rec.commanded.clone()));
         if let Some(want) = rec.compensated_tcp {
             let got = kin.fk(&rec.commanded)?;
             series.t_s.push(rec.at.secs_since(t0));
@@ -295,7 +295,16 @@ where
     };
     let kin = loop_kinematics(tcp_kinematics(&devices.model, &devices.profile)?);
     run_policy(
-        &mut arm, &mut gripper, camera, policy, stats, label, &clock, kin, config, bounds,
+        &mut arm,
+        &mut gripper,
+        camera,
+        policy,
+        stats,
+        label,
+        &clock,
+        kin,
+        config,
+        bounds,
     )
     .await
 }

@@ -88,7 +88,12 @@ impl Readiness {
                 self.waiting_since = None;
                 Ok(Some(v))
             }
-            Err(e) if matches!(policy_error_of(&e), Some(PolicyError::MissingObservation(_))) => {
+            Err(e)
+                if matches!(
+                    policy_error_of(&e),
+                    Some(PolicyError::MissingObservation(_))
+                ) =>
+            {
                 let now = obs.time();
                 let since = *self.waiting_since.get_or_insert(now);
                 if now.saturating_since(since) > READY_TIMEOUT {

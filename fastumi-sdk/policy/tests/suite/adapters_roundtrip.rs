@@ -11,7 +11,9 @@ use fastumi_policy::{ActionLayout, Adapter, PolicySpec, StatePart};
 use fastumi_sdk::clock::Timestamp;
 use fastumi_sdk::convert::{ConvertOptions, ConvertTarget, RelativeMode, convert_episode};
 use fastumi_sdk::device::{GripperProfile, JointState, Stamped};
-use fastumi_sdk::episode::{ChannelOrder, Episode, ImageStack, WriteOptions, read_episode, write_episode};
+use fastumi_sdk::episode::{
+    ChannelOrder, Episode, ImageStack, WriteOptions, read_episode, write_episode,
+};
 use fastumi_sdk::execution::{ActionChunk, Observation, Target};
 use fastumi_sdk::geometry::{Pose, translation_distance};
 use fastumi_sdk::kinematics::trajectory::TrajectoryOptions;
@@ -41,7 +43,10 @@ fn converted() -> Converted {
     let s = Scenario::new(ScenarioConfig::default());
     let t: Vec<f64> = (0..STEPS).map(|k| 1.0 + k as f64 / RATE_HZ).collect();
     let poses: Vec<Pose> = t.iter().map(|&t| s.pose_at(t)).collect();
-    let widths_m: Vec<f64> = t.iter().map(|&t| s.gripper_width_at(t).min(MAX_W)).collect();
+    let widths_m: Vec<f64> = t
+        .iter()
+        .map(|&t| s.gripper_width_at(t).min(MAX_W))
+        .collect();
     let mut images = ImageStack::new(4, 2, ChannelOrder::Bgr);
     for _ in 0..STEPS {
         images.push(&[0u8; 24]).unwrap();
@@ -151,23 +156,41 @@ fn a_converted_episode_fed_back_through_the_adapters_reproduces_its_own_states_a
         let due = |k: usize| obs.time() + Duration::from_secs_f64(k as f64 / RATE_HZ);
 
         // tcp: state = the qpos row, actions = the poses and widths of the next steps.
-        let mut a = Adapter::new(spec(ActionLayout::Tcp, vec![StatePart::Tcp, StatePart::Gripper]), 6, MAX_W)
-            .unwrap();
+        let mut a = Adapter::new(
+            spec(ActionLayout::Tcp, vec![StatePart::Tcp, StatePart::Gripper]),
+            6,
+            MAX_W,
+        )
+        .unwrap();
         let state = a.inputs(&obs).unwrap().state.unwrap().1.to_f64();
         for (got, want) in state.iter().zip(c.tcp.qpos.row(i).unwrap()) {
-            assert!((got - want).abs() < 1e-6, "tcp state row {i}: {got} vs {want}");
+            assert!(
+                (got - want).abs() < 1e-6,
+                "tcp state row {i}: {got} vs {want}"
+            );
         }
         let (v, shape) = action_rows(&c.tcp, i, h);
         let chunk = a.chunk(&obs, &v, &shape).unwrap();
         for k in 0..h {
             assert_eq!(chunk.actions[k].at, due(k));
-            assert!(close(&absolute(&chunk, k), &tcp[i + k], 1e-9), "tcp row {}", i + k);
+            assert!(
+                close(&absolute(&chunk, k), &tcp[i + k], 1e-9),
+                "tcp row {}",
+                i + k
+            );
             assert!((chunk.actions[k].gripper_width_m - c.widths_m[i + k]).abs() < 1e-9);
         }
 
         // joint: state = the qpos row, actions = the joints (whose FK is the TCP pose).
-        let mut a = Adapter::new(spec(ActionLayout::Joint, vec![StatePart::Joints, StatePart::Gripper]), 6, MAX_W)
-            .unwrap();
+        let mut a = Adapter::new(
+            spec(
+                ActionLayout::Joint,
+                vec![StatePart::Joints, StatePart::Gripper],
+            ),
+            6,
+            MAX_W,
+        )
+        .unwrap();
         let state = a.inputs(&obs).unwrap().state.unwrap().1.to_f64();
         for (got, want) in state.iter().zip(c.joint.qpos.row(i).unwrap()) {
             assert!((got - want).abs() < 1e-6, "joint state row {i}");
@@ -179,7 +202,11 @@ fn a_converted_episode_fed_back_through_the_adapters_reproduces_its_own_states_a
                 panic!("not joints")
             };
             assert_eq!(q.as_slice(), &c.joint.action.row(i + k).unwrap()[..6]);
-            assert!(close(&c.kin.fk(q).unwrap(), &tcp[i + k], 1e-4), "joint row {}", i + k);
+            assert!(
+                close(&c.kin.fk(q).unwrap(), &tcp[i + k], 1e-4),
+                "joint row {}",
+                i + k
+            );
         }
 
         // rel-tcp (consecutive steps): from the observed TCP, the steps lead to the next poses.
@@ -188,7 +215,11 @@ fn a_converted_episode_fed_back_through_the_adapters_reproduces_its_own_states_a
         let chunk = a.chunk(&obs, &v, &shape).unwrap();
         for k in 0..h {
             assert_eq!(chunk.actions[k].at, due(k + 1));
-            assert!(close(&absolute(&chunk, k), &tcp[i + k + 1], 1e-9), "rel row {}", i + k);
+            assert!(
+                close(&absolute(&chunk, k), &tcp[i + k + 1], 1e-9),
+                "rel row {}",
+                i + k
+            );
             // The last pose has no row of its own in the chunk: it keeps the last width.
             let w = c.widths_m[(i + k + 1).min(i + h - 1)];
             assert!((chunk.actions[k].gripper_width_m - w).abs() < 1e-9);
@@ -198,21 +229,42 @@ fn a_converted_episode_fed_back_through_the_adapters_reproduces_its_own_states_a
     // rel-tcp window: a chunk starting at a window's first row, relative to the observed TCP.
     for i in [0usize, 5, 20] {
         let obs = observation(&c, i);
-        let a = Adapter::new(spec(ActionLayout::RelTcpWindow, vec![StatePart::Tcp]), 6, MAX_W)
-            .unwrap();
+        let a = Adapter::new(
+            spec(ActionLayout::RelTcpWindow, vec![StatePart::Tcp]),
+            6,
+            MAX_W,
+        )
+        .unwrap();
         let (v, shape) = action_rows(&c.window, i, 5);
         let chunk = a.chunk(&obs, &v, &shape).unwrap();
         for k in 0..5 {
-            assert!(close(&absolute(&chunk, k), &tcp[i + k], 1e-9), "window row {}", i + k);
+            assert!(
+                close(&absolute(&chunk, k), &tcp[i + k], 1e-9),
+                "window row {}",
+                i + k
+            );
         }
     }
 
     // The relative state: the TCP relative to the run's first observation is the
     // one-window file's row.
-    let mut a = Adapter::new(spec(ActionLayout::Tcp, vec![StatePart::RelTcp, StatePart::Gripper]), 6, MAX_W)
-        .unwrap();
+    let mut a = Adapter::new(
+        spec(
+            ActionLayout::Tcp,
+            vec![StatePart::RelTcp, StatePart::Gripper],
+        ),
+        6,
+        MAX_W,
+    )
+    .unwrap();
     for i in 0..STEPS {
-        let state = a.inputs(&observation(&c, i)).unwrap().state.unwrap().1.to_f64();
+        let state = a
+            .inputs(&observation(&c, i))
+            .unwrap()
+            .state
+            .unwrap()
+            .1
+            .to_f64();
         let want = c.whole.qpos.row(i).unwrap();
         for (j, (got, w)) in state.iter().zip(want).enumerate() {
             // The quaternion may come back with the other sign (the same rotation).

@@ -6,10 +6,10 @@
 use std::time::Duration;
 
 use bytes::Bytes;
+use fastumi_policy::msgpack_numpy::map_get;
 use fastumi_policy::{
     Adapter, ClientOptions, OpenPiClient, OpenPiPolicy, PolicyError, PolicySpec, policy_error_of,
 };
-use fastumi_policy::msgpack_numpy::map_get;
 use fastumi_sdk::clock::Timestamp;
 use fastumi_sdk::device::{Frame, JointState, PixelFormat, Stamped};
 use fastumi_sdk::execution::{Observation, Policy, PolicyOutput, Target};
@@ -46,13 +46,20 @@ fn observation() -> Observation {
 
 #[tokio::test]
 async fn a_python_openpi_peer_decodes_our_arrays_and_its_chunk_comes_back_as_predicted() {
-    let Some(python) = fastumi_policy::interop::python_from("FASTUMI_OPENPI_PYTHON", &["openpi_client", "websockets"])
-    else {
+    let Some(python) = fastumi_policy::interop::python_from(
+        "FASTUMI_OPENPI_PYTHON",
+        &["openpi_client", "websockets"],
+    ) else {
         return;
     };
-    let server = fastumi_policy::interop::openpi_server(&python, &["--mode", "chunk", "--horizon", "6", "--step", "0.01"]);
+    let server = fastumi_policy::interop::openpi_server(
+        &python,
+        &["--mode", "chunk", "--horizon", "6", "--step", "0.01"],
+    );
     let url = format!("ws://127.0.0.1:{}", server.port);
-    let client = OpenPiClient::connect(&url, ClientOptions::default()).await.unwrap();
+    let client = OpenPiClient::connect(&url, ClientOptions::default())
+        .await
+        .unwrap();
     assert_eq!(
         map_get(client.metadata(), "server").and_then(|v| v.as_str()),
         Some("fastumi-interop")
@@ -73,9 +80,17 @@ async fn a_python_openpi_peer_decodes_our_arrays_and_its_chunk_comes_back_as_pre
             };
             let got = pose_to_array(p);
             // float32 on the wire both ways.
-            assert!((got[0] - here[0] - 0.01 * k as f64).abs() < 1e-6, "{got:?} vs {here:?}");
+            assert!(
+                (got[0] - here[0] - 0.01 * k as f64).abs() < 1e-6,
+                "{got:?} vs {here:?}"
+            );
             assert!((got[1] - here[1]).abs() < 1e-6 && (got[2] - here[2]).abs() < 1e-6);
-            assert!(got[3..7].iter().zip(&here[3..7]).all(|(a, b)| (a - b).abs() < 1e-6 || (a + b).abs() < 1e-6));
+            assert!(
+                got[3..7]
+                    .iter()
+                    .zip(&here[3..7])
+                    .all(|(a, b)| (a - b).abs() < 1e-6 || (a + b).abs() < 1e-6)
+            );
             assert!((a.gripper_width_m - 0.03).abs() < 1e-6);
         }
     }
@@ -84,19 +99,29 @@ async fn a_python_openpi_peer_decodes_our_arrays_and_its_chunk_comes_back_as_pre
 
 #[tokio::test]
 async fn the_python_peers_traceback_becomes_a_server_error_and_the_link_is_closed() {
-    let Some(python) = fastumi_policy::interop::python_from("FASTUMI_OPENPI_PYTHON", &["openpi_client", "websockets"])
-    else {
+    let Some(python) = fastumi_policy::interop::python_from(
+        "FASTUMI_OPENPI_PYTHON",
+        &["openpi_client", "websockets"],
+    ) else {
         return;
     };
     let server = fastumi_policy::interop::openpi_server(&python, &["--mode", "error"]);
     let url = format!("ws://127.0.0.1:{}", server.port);
-    let client = OpenPiClient::connect(&url, ClientOptions::default()).await.unwrap();
-    let mut policy = OpenPiPolicy::new(client, Adapter::new(PolicySpec::openpi_default(), 6, 0.085).unwrap());
+    let client = OpenPiClient::connect(&url, ClientOptions::default())
+        .await
+        .unwrap();
+    let mut policy = OpenPiPolicy::new(
+        client,
+        Adapter::new(PolicySpec::openpi_default(), 6, 0.085).unwrap(),
+    );
     let e = policy.infer(&observation()).await.unwrap_err();
     match policy_error_of(&e) {
         Some(PolicyError::Server { message, .. }) => {
             assert!(message.contains("Traceback"), "{message}");
-            assert!(message.contains("ValueError: the test server refuses"), "{message}");
+            assert!(
+                message.contains("ValueError: the test server refuses"),
+                "{message}"
+            );
         }
         other => panic!("{other:?}: {e}"),
     }

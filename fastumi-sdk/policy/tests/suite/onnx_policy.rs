@@ -44,8 +44,8 @@ fn the_committed_demo_model_is_what_its_generator_writes() {
 #[test]
 fn a_missing_file_or_a_model_with_other_inputs_is_refused_by_name_before_anything_moves() {
     let spec = PolicySpec::onnx_default();
-    let e = OnnxPolicy::load(Path::new("/nonexistent/policy.onnx"), adapter(spec.clone()))
-        .unwrap_err();
+    let e =
+        OnnxPolicy::load(Path::new("/nonexistent/policy.onnx"), adapter(spec.clone())).unwrap_err();
     assert!(e.to_string().contains("no such file"), "{e}");
     assert_eq!(e.kind(), fastumi_sdk::ErrorKind::Config);
 
@@ -121,14 +121,21 @@ fn the_demo_policy_steers_the_simulated_xarm6_to_its_goal_within_every_limit() {
     assert!(e.fault.is_none(), "{:?}", e.fault);
     assert!(e.rejections.is_empty(), "{:?}", e.rejections);
     assert!(e.chunks >= 20, "{} chunks", e.chunks);
-    assert!(e.peak_ratio.iter().all(|r| *r <= 1.0 + 1e-6), "{:?}", e.peak_ratio);
+    assert!(
+        e.peak_ratio.iter().all(|r| *r <= 1.0 + 1e-6),
+        "{:?}",
+        e.peak_ratio
+    );
     // Where the arm ended: FK of the last command, close to the goal (the policy's
     // targets are compensated along the TCP z by d(W), a few mm).
     let kin = tcp_kinematics(&model, &profile).unwrap();
     let (_, q) = series.arm_commands.last().unwrap();
     let end = kin.fk(q).unwrap().translation.vector;
     let goal = nalgebra::Vector3::from(DEMO_GOAL_XYZ_M);
-    assert!((end - goal).norm() < 0.02, "ended at {end:?}, goal {goal:?}");
+    assert!(
+        (end - goal).norm() < 0.02,
+        "ended at {end:?}, goal {goal:?}"
+    );
     let start = kin.fk(&devices.start_joints).unwrap().translation.vector;
     assert!((start - goal).norm() > 0.06);
     assert!(report.tracking_mm.p50 < 5.0, "{:?}", report.tracking_mm);

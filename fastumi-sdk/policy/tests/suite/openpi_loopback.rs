@@ -144,7 +144,10 @@ async fn the_servers_traceback_and_a_dropped_link_are_errors_that_say_so() {
     let mut policy = OpenPiPolicy::new(client, Adapter::new(spec(), 6, 0.085).unwrap());
     let e = policy.infer(&observation()).await.unwrap_err();
     assert_eq!(e.kind(), fastumi_sdk::ErrorKind::Connection, "{e}");
-    assert!(e.to_string().contains("dropped") || e.to_string().contains("closed"), "{e}");
+    assert!(
+        e.to_string().contains("dropped") || e.to_string().contains("closed"),
+        "{e}"
+    );
 
     let e = OpenPiClient::connect("ws://127.0.0.1:1", ClientOptions::default())
         .await
