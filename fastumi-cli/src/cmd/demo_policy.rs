@@ -69,9 +69,10 @@ pub fn policy_stage(plots: &Path) -> PolicyRow {
             RunBounds::for_duration(Duration::from_secs_f64(POLICY_SECONDS)),
         ))?;
         let kin = tcp_kinematics(&model, &profile)?;
-        let goal = nalgebra::Vector3::from(DEMO_GOAL_XYZ_M);
         let dist = |q: &[f64]| -> fastumi_sdk::Result<f64> {
-            Ok((kin.fk(q)?.translation.vector - goal).norm() * 1e3)
+            let p = kin.fk(q)?.translation.vector;
+            let g = DEMO_GOAL_XYZ_M;
+            Ok(((p.x - g[0]).powi(2) + (p.y - g[1]).powi(2) + (p.z - g[2]).powi(2)).sqrt() * 1e3)
         };
         let end = match series.arm_commands.last() {
             Some((_, q)) => dist(q)?,
