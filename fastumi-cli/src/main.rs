@@ -62,6 +62,8 @@ enum Command {
     CalibrateLatency(cmd::calibrate_latency::Args),
     /// V4L2 byte streams: write one from the simulated camera, record one from a card.
     V4l2(cmd::v4l2::Args),
+    /// Run a learned policy (openpi server or ONNX model) on the arm through the execution loop.
+    Run(cmd::run::Args),
 }
 
 fn init_logging(verbose: u8) {
@@ -118,6 +120,7 @@ fn main() -> ExitCode {
         Command::Gopro(args) => cmd::gopro::run(args),
         Command::CalibrateLatency(args) => cmd::calibrate_latency::run(args),
         Command::V4l2(args) => cmd::v4l2::run(args),
+        Command::Run(args) => cmd::run::run(args),
     };
     match result {
         Ok(code) => code,

@@ -36,6 +36,8 @@ enum What {
     /// Record -> check -> convert -> replay for an hour on the simulated rig at real time,
     /// sampling memory, open files and threads every minute.
     Soak(super::soak::Args),
+    /// Learned policies: ONNX inference, policy-server round trip, loop cycle under load.
+    Policy(super::bench_policy::Args),
 }
 
 #[derive(Debug, clap::Args)]
@@ -71,6 +73,7 @@ pub fn run(args: Args) -> CmdResult {
         What::Camera(a) => super::bench_camera::run(a),
         What::Franka(a) => super::bench_franka::run(a),
         What::Soak(a) => super::soak::run(a),
+        What::Policy(a) => super::bench_policy::run(a),
     }
 }
 
