@@ -39,7 +39,8 @@ enum Command {
     Bench(cmd::bench::Args),
     /// Convert episodes to TCP, relative TCP or joint trajectories for training.
     Convert(cmd::convert::Args),
-    /// Export episodes for training (`export zarr`: UMI replay buffer).
+    /// Export episodes for training and viewing (`export zarr`: UMI replay buffer; `export
+    /// lerobot`: LeRobot v3.0 dataset; `export mcap`: MCAP for Foxglove).
     Export(cmd::export::Args),
     /// Record synchronized episodes into FastUMI HDF5 files.
     Record(cmd::record::Args),

@@ -30,8 +30,8 @@ use std::path::{Path, PathBuf};
 use serde::Serialize;
 
 use crate::episode::{
-    AttrValue, EpisodeReader, QposLayout, Table, WriteOptions, verbatim_blocker, write_episode,
-    write_with_source_images,
+    AttrValue, Episode, EpisodeReader, QposLayout, Table, WriteOptions, verbatim_blocker,
+    write_episode, write_with_source_images,
 };
 use crate::error::{Error, Result};
 use crate::frames::{
@@ -220,28 +220,43 @@ pub struct ConvertReport {
     pub images: String,
 }
 
-/// Converts one episode file into `out_dir` (same file name).
-pub fn convert_episode(
-    input: &Path,
-    out_dir: &Path,
-    opts: &ConvertOptions,
-) -> Result<ConvertReport> {
+/// An episode's rows converted to a target, before anything is written: what
+/// [`convert_episode`] stores as `qpos`/`action`, and what other exports (LeRobot) use as
+/// their state, so every output of one episode carries the same numbers.
+#[derive(Debug, Clone)]
+pub struct ConvertedSteps {
+    /// The converted rows (pose + gripper, or joints + gripper).
+    pub table: Table,
+    /// Number of rows.
+    pub rows: usize,
+    /// `episode` (the gripper column is the measured opening) or `missing` (it is 0).
+    pub gripper_column: &'static str,
+    /// The tracker -> base converter that was used.
+    pub converter: crate::frames::TcpConverter,
+    /// For `joint`: the largest joint step between frames (rad).
+    pub largest_joint_step: Option<f64>,
+    /// For `joint`: frames flagged as joint jumps.
+    pub joint_jumps: Option<usize>,
+    /// For `rel-tcp`: the relative mode used.
+    pub relative: Option<RelativeMode>,
+}
+
+/// Converts the rows of `ep` (read with or without images) as `opts.target` says;
+/// `context` names the episode in errors.
+pub fn convert_steps(ep: &Episode, context: &str, opts: &ConvertOptions) -> Result<ConvertedSteps> {
     if !(opts.gripper_max_width_m.is_finite() && opts.gripper_max_width_m > 0.0) {
         return Err(Error::config(
             "gripper max width",
             format!("{} m must be > 0", opts.gripper_max_width_m),
         ));
     }
-    let reader = EpisodeReader::open(input)?;
-    let ep = reader.read_without_images()?;
-    let context = input.display().to_string();
     if ep.is_empty() {
-        return Err(Error::invalid_data(&context, "the episode has no steps"));
+        return Err(Error::invalid_data(context, "the episode has no steps"));
     }
     let tracker = ep
         .qpos
         .poses()
-        .map_err(|e| Error::invalid_data(&context, e.to_string()))?;
+        .map_err(|e| Error::invalid_data(context, e.to_string()))?;
     let (tcp, converter) = absolute_tcp(&opts.frames, &tracker)?;
     let n = tcp.len();
     let (gripper, gripper_column) = match &ep.gripper {
@@ -255,19 +270,9 @@ pub fn convert_episode(
         ),
         _ => (vec![0.0; n], "missing"),
     };
-    let mut report = ConvertReport {
-        input: input.to_path_buf(),
-        output: out_dir.join(input.file_name().unwrap_or_default()),
-        target: opts.target,
-        rows: n,
-        columns: 0,
-        gripper_column: gripper_column.into(),
-        start_mismatch_rad: converter.start_mismatch_rad(),
-        largest_joint_step: None,
-        joint_jumps: None,
-        relative: None,
-        images: String::new(),
-    };
+    let mut relative = None;
+    let mut largest_joint_step = None;
+    let mut joint_jumps = None;
     let pose_rows = |poses: &[Pose]| -> Vec<f64> {
         poses
             .iter()
@@ -282,7 +287,7 @@ pub fn convert_episode(
     let table = match opts.target {
         ConvertTarget::Tcp => Table::new(8, QposLayout::PoseGripper, pose_rows(&tcp))?,
         ConvertTarget::RelTcp => {
-            report.relative = Some(opts.relative);
+            relative = Some(opts.relative);
             let poses = match opts.relative {
                 RelativeMode::Consecutive => {
                     let mut steps: Vec<Pose> = relative_consecutive(&tcp)
@@ -307,8 +312,8 @@ pub fn convert_episode(
                     ),
                 });
             }
-            report.largest_joint_step = Some(traj.largest_joint_step);
-            report.joint_jumps = Some(traj.jumps);
+            largest_joint_step = Some(traj.largest_joint_step);
+            joint_jumps = Some(traj.jumps);
             let dof = opts.kinematics.dof();
             let data = traj
                 .frames
@@ -323,6 +328,42 @@ pub fn convert_episode(
             Table::new(dof + 1, QposLayout::JointsGripper, data)?
         }
     };
+    Ok(ConvertedSteps {
+        table,
+        rows: n,
+        gripper_column,
+        converter,
+        largest_joint_step,
+        joint_jumps,
+        relative,
+    })
+}
+
+/// Converts one episode file into `out_dir` (same file name).
+pub fn convert_episode(
+    input: &Path,
+    out_dir: &Path,
+    opts: &ConvertOptions,
+) -> Result<ConvertReport> {
+    let reader = EpisodeReader::open(input)?;
+    let ep = reader.read_without_images()?;
+    let context = input.display().to_string();
+    let steps = convert_steps(&ep, &context, opts)?;
+    let table = steps.table;
+    let mut report = ConvertReport {
+        input: input.to_path_buf(),
+        output: out_dir.join(input.file_name().unwrap_or_default()),
+        target: opts.target,
+        rows: steps.rows,
+        columns: 0,
+        gripper_column: steps.gripper_column.into(),
+        start_mismatch_rad: steps.converter.start_mismatch_rad(),
+        largest_joint_step: steps.largest_joint_step,
+        joint_jumps: steps.joint_jumps,
+        relative: steps.relative,
+        images: String::new(),
+    };
+    let converter = steps.converter;
     report.columns = table.columns;
     let mut attrs = std::collections::BTreeMap::new();
     attrs.insert(
@@ -335,7 +376,7 @@ pub fn convert_episode(
     );
     attrs.insert(
         "gripper_column".into(),
-        AttrValue::Text(gripper_column.into()),
+        AttrValue::Text(steps.gripper_column.into()),
     );
     attrs.insert(
         "flange_to_tcp".into(),

@@ -1,5 +1,6 @@
 //! `fastumi export zarr`: episodes -> UMI replay buffer (library:
-//! `fastumi_sdk::umi_zarr::export_episodes`, docs/export.md).
+//! `fastumi_sdk::umi_zarr::export_episodes`, docs/export.md); `export lerobot` and
+//! `export mcap` live in their own modules.
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -24,6 +25,10 @@ pub struct Args {
 enum Format {
     /// UMI's replay-buffer layout (Zarr v2), for Diffusion Policy / UMI training.
     Zarr(ZarrArgs),
+    /// A LeRobot v3.0 dataset (parquet + AV1 mp4), for LeRobot training.
+    Lerobot(super::export_lerobot::Args),
+    /// One MCAP file per episode, for Foxglove.
+    Mcap(super::export_mcap::Args),
 }
 
 /// Arguments of `fastumi export zarr`.
@@ -67,7 +72,11 @@ struct ZarrArgs {
 
 /// Runs `fastumi export`.
 pub fn run(args: Args) -> CmdResult {
-    let Format::Zarr(args) = args.format;
+    let args = match args.format {
+        Format::Zarr(a) => a,
+        Format::Lerobot(a) => return super::export_lerobot::run(a),
+        Format::Mcap(a) => return super::export_mcap::run(a),
+    };
     fastumi_sdk::kinematics::robots::by_name(&args.robot)?;
     let rig = args.rig.as_ref().map(RigConfig::load).transpose()?;
     let frames = match (&rig, &args.rig) {

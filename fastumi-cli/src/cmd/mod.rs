@@ -11,6 +11,8 @@ pub mod demo;
 pub mod demo_pipeline;
 pub mod devices;
 pub mod export;
+pub mod export_lerobot;
+pub mod export_mcap;
 pub mod fk;
 pub mod ik;
 pub mod inspect;
