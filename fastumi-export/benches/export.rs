@@ -22,7 +22,9 @@ use fastumi_export::video::VideoSettings;
 use fastumi_export::{LerobotOptions, McapOptions, Tasks, export_lerobot, export_mcap};
 use fastumi_sdk::SimClock;
 use fastumi_sdk::convert::{ConvertOptions, ConvertTarget, RelativeMode};
-use fastumi_sdk::episode::{ChannelOrder, Episode, EpisodeReader, ImageStack, WriteOptions, write_episode_owned};
+use fastumi_sdk::episode::{
+    ChannelOrder, Episode, EpisodeReader, ImageStack, WriteOptions, write_episode_owned,
+};
 use fastumi_sdk::geometry::pose_from_xyz_rpy;
 use fastumi_sdk::kinematics::trajectory::TrajectoryOptions;
 use fastumi_sdk::kinematics::{Kinematics, robots};
@@ -45,7 +47,11 @@ fn vm_hwm_mb() -> f64 {
 }
 
 fn env_usize(name: &str, default: usize) -> usize {
-    std::env::var(name).ok().and_then(|s| s.parse().ok()).unwrap_or(default).max(1)
+    std::env::var(name)
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(default)
+        .max(1)
 }
 
 fn median(mut v: Vec<f64>) -> f64 {
@@ -56,14 +62,20 @@ fn median(mut v: Vec<f64>) -> f64 {
 fn make_episodes(dir: &Path, episodes: usize, frames: usize) -> Result<Vec<PathBuf>, String> {
     let scenario = Arc::new(Scenario::new(ScenarioConfig::default()));
     let cam = SimCamera::new(
-        SimCameraConfig { width: W, height: H, ..SimCameraConfig::default() },
+        SimCameraConfig {
+            width: W,
+            height: H,
+            ..SimCameraConfig::default()
+        },
         scenario.clone(),
         SimClock::manual(),
     )
     .map_err(|e| e.to_string())?;
     let mut out = Vec::new();
     for e in 0..episodes {
-        let times: Vec<f64> = (0..frames).map(|i| 0.5 + e as f64 * 0.7 + i as f64 / 20.0).collect();
+        let times: Vec<f64> = (0..frames)
+            .map(|i| 0.5 + e as f64 * 0.7 + i as f64 / 20.0)
+            .collect();
         let mut images = ImageStack::new(W, H, ChannelOrder::Bgr);
         for &t in &times {
             images.push(&cam.render(t)).map_err(|e| e.to_string())?;
@@ -72,19 +84,36 @@ fn make_episodes(dir: &Path, episodes: usize, frames: usize) -> Result<Vec<PathB
         let widths: Vec<f64> = times.iter().map(|&t| cam.ground_truth_width(t)).collect();
         let t0 = times.first().copied().unwrap_or(0.0);
         let mut ep = Episode::from_poses(images, &poses, times.iter().map(|t| t - t0).collect());
-        ep.set_gripper(widths, vec![3; frames]).map_err(|e| e.to_string())?;
-        let path = dir.join(format!("episode_{e}.hdf5"));
-        write_episode_owned(&path, ep, &WriteOptions { fsync: false, ..WriteOptions::default() })
+        ep.set_gripper(widths, vec![3; frames])
             .map_err(|e| e.to_string())?;
+        let path = dir.join(format!("episode_{e}.hdf5"));
+        write_episode_owned(
+            &path,
+            ep,
+            &WriteOptions {
+                fsync: false,
+                ..WriteOptions::default()
+            },
+        )
+        .map_err(|e| e.to_string())?;
         out.push(path);
     }
     Ok(out)
 }
 
 /// Frames, video PSNR (dB, decoded YUV vs encoded input) and video bytes.
-fn lerobot(files: &[PathBuf], out: &Path, size: (u32, u32), jobs: usize, quantizer: u8) -> Result<(usize, f64, u64), String> {
-    let kinematics = Kinematics::new(&robots::xarm6(), pose_from_xyz_rpy([0.0, 0.0, 0.172], [0.0; 3]))
-        .map_err(|e| e.to_string())?;
+fn lerobot(
+    files: &[PathBuf],
+    out: &Path,
+    size: (u32, u32),
+    jobs: usize,
+    quantizer: u8,
+) -> Result<(usize, f64, u64), String> {
+    let kinematics = Kinematics::new(
+        &robots::xarm6(),
+        pose_from_xyz_rpy([0.0, 0.0, 0.172], [0.0; 3]),
+    )
+    .map_err(|e| e.to_string())?;
     let convert = ConvertOptions {
         target: ConvertTarget::Tcp,
         frames: sim_rig_frames(),
@@ -95,8 +124,17 @@ fn lerobot(files: &[PathBuf], out: &Path, size: (u32, u32), jobs: usize, quantiz
         relative: RelativeMode::Consecutive,
         copy_images: false,
     };
-    let mut opts = LerobotOptions::new(convert, Tasks { default: Some("bench".into()), ..Default::default() });
-    opts.size = ImageSize::Fixed { width: size.0, height: size.1 };
+    let mut opts = LerobotOptions::new(
+        convert,
+        Tasks {
+            default: Some("bench".into()),
+            ..Default::default()
+        },
+    );
+    opts.size = ImageSize::Fixed {
+        width: size.0,
+        height: size.1,
+    };
     opts.jobs = jobs;
     opts.video.quantizer = quantizer;
     let s = export_lerobot(files, out, &opts, &|_| {}).map_err(|e| e.to_string())?;
@@ -132,8 +170,12 @@ fn child(case: &str, dir: &Path, files: &[PathBuf], jobs: usize) -> Result<Strin
             std::fs::create_dir_all(&out).map_err(|e| e.to_string())?;
             let mut n = 0;
             for (i, f) in files.iter().enumerate() {
-                let opts = McapOptions { frames: sim_rig_frames(), ..Default::default() };
-                let s = export_mcap(f, &out.join(format!("{i}.mcap")), &opts).map_err(|e| e.to_string())?;
+                let opts = McapOptions {
+                    frames: sim_rig_frames(),
+                    ..Default::default()
+                };
+                let s = export_mcap(f, &out.join(format!("{i}.mcap")), &opts)
+                    .map_err(|e| e.to_string())?;
                 n += s.topics.get("/camera/front").copied().unwrap_or(0) as usize;
             }
             (n, f64::NAN, 0)
@@ -142,12 +184,18 @@ fn child(case: &str, dir: &Path, files: &[PathBuf], jobs: usize) -> Result<Strin
     };
     let secs = t0.elapsed().as_secs_f64();
     let _ = std::fs::remove_dir_all(&out);
-    Ok(format!("ok {secs:.4} {frames} {:.1} {psnr:.3} {bytes}", vm_hwm_mb()))
+    Ok(format!(
+        "ok {secs:.4} {frames} {:.1} {psnr:.3} {bytes}",
+        vm_hwm_mb()
+    ))
 }
 
 fn main() {
     let jobs = env_usize("FASTUMI_BENCH_JOBS", 2);
-    if let (Ok(case), Ok(dir)) = (std::env::var("FASTUMI_BENCH_CHILD"), std::env::var("FASTUMI_BENCH_CHILD_DIR")) {
+    if let (Ok(case), Ok(dir)) = (
+        std::env::var("FASTUMI_BENCH_CHILD"),
+        std::env::var("FASTUMI_BENCH_CHILD_DIR"),
+    ) {
         let dir = PathBuf::from(dir);
         let mut files: Vec<PathBuf> = std::fs::read_dir(&dir)
             .map(|rd| {
@@ -163,7 +211,9 @@ fn main() {
         }
         return;
     }
-    let base = std::env::var_os("FASTUMI_BENCH_DIR").map(PathBuf::from).unwrap_or_else(std::env::temp_dir);
+    let base = std::env::var_os("FASTUMI_BENCH_DIR")
+        .map(PathBuf::from)
+        .unwrap_or_else(std::env::temp_dir);
     let repeat = env_usize("FASTUMI_BENCH_REPEAT", 3);
     let episodes = env_usize("FASTUMI_BENCH_EPISODES", 4);
     let frames = env_usize("FASTUMI_BENCH_FRAMES", 30);
@@ -173,7 +223,10 @@ fn main() {
         eprintln!("cannot create {}: {e}", dir.display());
         std::process::exit(1);
     }
-    println!("writing {episodes} episodes of {frames} frames, {W}x{H}, deflate 4, into {}", dir.display());
+    println!(
+        "writing {episodes} episodes of {frames} frames, {W}x{H}, deflate 4, into {}",
+        dir.display()
+    );
     if let Err(e) = make_episodes(&dir, episodes, frames) {
         eprintln!("{e}");
         let _ = std::fs::remove_dir_all(&dir);
@@ -186,9 +239,19 @@ fn main() {
             std::process::exit(1);
         }
     };
-    let cases = ["read", "lerobot-224", "lerobot-480p", "lerobot-224-1ep", "lerobot-224-q50", "lerobot-224-q120", "mcap"];
-    let mut results: Vec<(&str, Vec<f64>, Vec<f64>, usize, f64, u64)> =
-        cases.iter().map(|c| (*c, Vec::new(), Vec::new(), 0, f64::NAN, 0)).collect();
+    let cases = [
+        "read",
+        "lerobot-224",
+        "lerobot-480p",
+        "lerobot-224-1ep",
+        "lerobot-224-q50",
+        "lerobot-224-q120",
+        "mcap",
+    ];
+    let mut results: Vec<(&str, Vec<f64>, Vec<f64>, usize, f64, u64)> = cases
+        .iter()
+        .map(|c| (*c, Vec::new(), Vec::new(), 0, f64::NAN, 0))
+        .collect();
     // Interleaved so that load changes hit every case alike.
     for _ in 0..repeat {
         for (case, secs, peaks, n, psnr, bytes) in results.iter_mut() {
@@ -211,11 +274,21 @@ fn main() {
         }
     }
     let _ = std::fs::remove_dir_all(&dir);
-    let read_fps = results.first().map(|r| r.3 as f64 / median(r.1.clone())).unwrap_or(f64::NAN);
+    let read_fps = results
+        .first()
+        .map(|r| r.3 as f64 / median(r.1.clone()))
+        .unwrap_or(f64::NAN);
     println!("\n{jobs} export workers, {repeat} runs per case, medians");
     println!(
         "{:<18} {:>10} {:>8} {:>10} {:>10} {:>14} {:>10} {:>12}",
-        "case", "median s", "frames", "frames/s", "peak MB", "fps / read fps", "PSNR dB", "KB / frame"
+        "case",
+        "median s",
+        "frames",
+        "frames/s",
+        "peak MB",
+        "fps / read fps",
+        "PSNR dB",
+        "KB / frame"
     );
     for (case, secs, peaks, n, psnr, bytes) in &results {
         let s = median(secs.clone());
@@ -227,7 +300,13 @@ fn main() {
             *bytes as f64 / 1024.0 / (*n).max(1) as f64
         );
     }
-    let peak = |name: &str| results.iter().find(|r| r.0 == name).map(|r| median(r.2.clone())).unwrap_or(f64::NAN);
+    let peak = |name: &str| {
+        results
+            .iter()
+            .find(|r| r.0 == name)
+            .map(|r| median(r.2.clone()))
+            .unwrap_or(f64::NAN)
+    };
     println!(
         "\npeak RSS, 224x224: {:.1} MB for 1 episode, {:.1} MB for {episodes} ({:.2}x)",
         peak("lerobot-224-1ep"),

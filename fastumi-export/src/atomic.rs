@@ -18,7 +18,10 @@ pub fn partial_path(target: &Path) -> PathBuf {
 /// Refuses an existing target: an export never overwrites.
 pub fn refuse_existing(target: &Path, flag: &str) -> Result<()> {
     if target.exists() {
-        return Err(Error::config(flag, format!("{} already exists", target.display())));
+        return Err(Error::config(
+            flag,
+            format!("{} already exists", target.display()),
+        ));
     }
     Ok(())
 }

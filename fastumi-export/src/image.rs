@@ -31,7 +31,10 @@ impl ImageSize {
             return Ok(ImageSize::Native);
         }
         let (w, h) = match s.split_once(['x', 'X']) {
-            Some((w, h)) => (w.trim().parse().map_err(|_| bad())?, h.trim().parse().map_err(|_| bad())?),
+            Some((w, h)) => (
+                w.trim().parse().map_err(|_| bad())?,
+                h.trim().parse().map_err(|_| bad())?,
+            ),
             None => {
                 let side: u32 = s.trim().parse().map_err(|_| bad())?;
                 (side, side)
@@ -40,7 +43,10 @@ impl ImageSize {
         if w == 0 || h == 0 || w > 8192 || h > 8192 {
             return Err(bad());
         }
-        Ok(ImageSize::Fixed { width: w, height: h })
+        Ok(ImageSize::Fixed {
+            width: w,
+            height: h,
+        })
     }
 
     /// The output size for frames of `width x height`.
@@ -54,12 +60,21 @@ impl ImageSize {
 
 /// Centre-crops an interleaved 3-channel frame to the aspect ratio of `out_w x out_h` and
 /// resizes it (bilinear); a frame already of that size is returned as is.
-pub fn crop_resize(frame: Vec<u8>, width: u32, height: u32, out_w: u32, out_h: u32) -> Result<Vec<u8>> {
+pub fn crop_resize(
+    frame: Vec<u8>,
+    width: u32,
+    height: u32,
+    out_w: u32,
+    out_h: u32,
+) -> Result<Vec<u8>> {
     let (w, h) = (width as usize, height as usize);
     if w == 0 || h == 0 || out_w == 0 || out_h == 0 || frame.len() != w * h * 3 {
         return Err(Error::invalid_data(
             "frame to resize",
-            format!("{} bytes for {width}x{height}x3, output {out_w}x{out_h}", frame.len()),
+            format!(
+                "{} bytes for {width}x{height}x3, output {out_w}x{out_h}",
+                frame.len()
+            ),
         ));
     }
     if (width, height) == (out_w, out_h) {
@@ -84,7 +99,9 @@ pub fn crop_resize(frame: Vec<u8>, width: u32, height: u32, out_w: u32, out_h: u
         }
         c
     };
-    Ok(resize_bilinear(&cropped, cw as u32, ch as u32, out_w, out_h))
+    Ok(resize_bilinear(
+        &cropped, cw as u32, ch as u32, out_w, out_h,
+    ))
 }
 
 /// Reorders a frame's channels to RGB in place.
@@ -111,7 +128,10 @@ pub fn rgb_to_yuv420(rgb: &[u8], width: usize, height: usize) -> Result<Yuv420> 
     if width % 2 != 0 || height % 2 != 0 || rgb.len() != width * height * 3 {
         return Err(Error::invalid_data(
             "frame to encode",
-            format!("{} bytes for {width}x{height} RGB (both sides must be even)", rgb.len()),
+            format!(
+                "{} bytes for {width}x{height} RGB (both sides must be even)",
+                rgb.len()
+            ),
         ));
     }
     let mut y = vec![0u8; width * height];
@@ -168,8 +188,20 @@ mod tests {
 
     #[test]
     fn sizes_parse_and_bad_ones_are_refused() {
-        assert_eq!(ImageSize::parse("224").unwrap(), ImageSize::Fixed { width: 224, height: 224 });
-        assert_eq!(ImageSize::parse("854x480").unwrap(), ImageSize::Fixed { width: 854, height: 480 });
+        assert_eq!(
+            ImageSize::parse("224").unwrap(),
+            ImageSize::Fixed {
+                width: 224,
+                height: 224
+            }
+        );
+        assert_eq!(
+            ImageSize::parse("854x480").unwrap(),
+            ImageSize::Fixed {
+                width: 854,
+                height: 480
+            }
+        );
         assert_eq!(ImageSize::parse("native").unwrap(), ImageSize::Native);
         for bad in ["", "0x10", "axb", "10x", "-3"] {
             assert!(ImageSize::parse(bad).is_err(), "{bad}");
@@ -180,7 +212,9 @@ mod tests {
     fn crop_keeps_the_centre_at_the_output_aspect() {
         // 8x4 frame whose columns are numbered: a square crop keeps columns 2..6.
         let (w, h) = (8u32, 4u32);
-        let frame: Vec<u8> = (0..h).flat_map(|_| (0..w).flat_map(|x| [x as u8 * 10; 3])).collect();
+        let frame: Vec<u8> = (0..h)
+            .flat_map(|_| (0..w).flat_map(|x| [x as u8 * 10; 3]))
+            .collect();
         let out = crop_resize(frame, w, h, 4, 4).unwrap();
         let first_row: Vec<u8> = out.chunks_exact(3).take(4).map(|p| p[0]).collect();
         assert_eq!(first_row, vec![20, 30, 40, 50]);

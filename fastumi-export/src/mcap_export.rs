@@ -84,7 +84,10 @@ fn stamp(t: f64) -> Value {
 fn pose_json(p: &Pose) -> (Value, Value) {
     let t = p.translation.vector;
     let q = p.rotation.coords;
-    (json!({"x": t.x, "y": t.y, "z": t.z}), json!({"x": q.x, "y": q.y, "z": q.z, "w": q.w}))
+    (
+        json!({"x": t.x, "y": t.y, "z": t.z}),
+        json!({"x": q.x, "y": q.y, "z": q.z, "w": q.w}),
+    )
 }
 
 fn pose_in_frame(t: f64, frame: &str, p: &Pose) -> Value {
@@ -115,7 +118,10 @@ pub fn export_mcap(input: &Path, out: &Path, opts: &McapOptions) -> Result<McapS
         return Err(bad("the episode has no steps".into()));
     }
     if info.frames != n {
-        return Err(bad(format!("{} frames for {n} steps (observations/qpos rows)", info.frames)));
+        return Err(bad(format!(
+            "{} frames for {n} steps (observations/qpos rows)",
+            info.frames
+        )));
     }
     let rate = crate::lerobot::episode_rate_hz(&ep).unwrap_or(30.0);
     let times: Vec<f64> = if ep.step_time_s.len() == n {
@@ -135,10 +141,22 @@ pub fn export_mcap(input: &Path, out: &Path, opts: &McapOptions) -> Result<McapS
         QposLayout::Pose => {
             let tracker = ep.qpos.poses().map_err(|e| bad(e.to_string()))?;
             let (tcp, conv) = absolute_tcp(&opts.frames, &tracker)?;
-            events.push((0.0, Event::Json("/tf", transform(0.0, "base", "tracker_world", conv.base_from_world()))));
+            events.push((
+                0.0,
+                Event::Json(
+                    "/tf",
+                    transform(0.0, "base", "tracker_world", conv.base_from_world()),
+                ),
+            ));
             for ((t, p), c) in times.iter().zip(&tracker).zip(&tcp) {
-                events.push((*t, Event::Json("/tf", transform(*t, "tracker_world", "tracker", p))));
-                events.push((*t, Event::Json("/tracker/pose", pose_in_frame(*t, "tracker_world", p))));
+                events.push((
+                    *t,
+                    Event::Json("/tf", transform(*t, "tracker_world", "tracker", p)),
+                ));
+                events.push((
+                    *t,
+                    Event::Json("/tracker/pose", pose_in_frame(*t, "tracker_world", p)),
+                ));
                 events.push((*t, Event::Json("/tf", transform(*t, "base", "tcp", c))));
                 events.push((*t, Event::Json("/tcp/pose", pose_in_frame(*t, "base", c))));
             }
@@ -146,7 +164,11 @@ pub fn export_mcap(input: &Path, out: &Path, opts: &McapOptions) -> Result<McapS
         QposLayout::PoseGripper => {
             let tcp = ep.qpos.poses().map_err(|e| bad(e.to_string()))?;
             let relative = ep.meta.attrs.contains_key("relative_mode");
-            let (topic, parent) = if relative { ("/tcp/relative", "tcp_reference") } else { ("/tcp/pose", "base") };
+            let (topic, parent) = if relative {
+                ("/tcp/relative", "tcp_reference")
+            } else {
+                ("/tcp/pose", "base")
+            };
             for (t, c) in times.iter().zip(&tcp) {
                 if !relative {
                     events.push((*t, Event::Json("/tf", transform(*t, "base", "tcp", c))));
@@ -157,7 +179,9 @@ pub fn export_mcap(input: &Path, out: &Path, opts: &McapOptions) -> Result<McapS
         QposLayout::JointsGripper => {
             let dof = ep.qpos.columns.saturating_sub(1);
             let names: Vec<String> = match ep.meta.attrs.get("joint_names") {
-                Some(fastumi_sdk::episode::AttrValue::Text(s)) => s.split(',').map(str::to_string).collect(),
+                Some(fastumi_sdk::episode::AttrValue::Text(s)) => {
+                    s.split(',').map(str::to_string).collect()
+                }
                 _ if opts.joint_names.len() == dof => opts.joint_names.clone(),
                 _ => (1..=dof).map(|j| format!("joint{j}")).collect(),
             };
@@ -167,13 +191,22 @@ pub fn export_mcap(input: &Path, out: &Path, opts: &McapOptions) -> Result<McapS
                 if let Some(v) = row.iter().find(|v| !v.is_finite()) {
                     return Err(bad(format!("joint row {i} holds {v}")));
                 }
-                events.push((*t, Event::Json("/joint_states", json!({
+                events.push((
+                    *t,
+                    Event::Json(
+                        "/joint_states",
+                        json!({
                     "timestamp": stamp(*t), "name": names, "position": joints,
-                    "gripper_opening": grip.first().copied().unwrap_or(0.0)}))));
+                    "gripper_opening": grip.first().copied().unwrap_or(0.0)}),
+                    ),
+                ));
             }
         }
         QposLayout::Other => {
-            return Err(bad(format!("observations/qpos has {} columns of unknown meaning", ep.qpos.columns)));
+            return Err(bad(format!(
+                "observations/qpos has {} columns of unknown meaning",
+                ep.qpos.columns
+            )));
         }
     }
     if let Some(s) = &ep.tracker {
@@ -181,25 +214,47 @@ pub fn export_mcap(input: &Path, out: &Path, opts: &McapOptions) -> Result<McapS
         for (t, p) in s.time_s.iter().zip(&s.poses) {
             let t = t - t0;
             if t.is_finite() && t >= 0.0 {
-                events.push((t, Event::Json("/tracker/raw", pose_in_frame(t, "tracker_world", p))));
+                events.push((
+                    t,
+                    Event::Json("/tracker/raw", pose_in_frame(t, "tracker_world", p)),
+                ));
             }
         }
     }
     if let Some(g) = &ep.gripper {
         if g.width_m.len() != n || g.detection.len() != n {
-            return Err(bad(format!("gripper width track has {} rows for {n} steps", g.width_m.len())));
+            return Err(bad(format!(
+                "gripper width track has {} rows for {n} steps",
+                g.width_m.len()
+            )));
         }
         for ((t, w), d) in times.iter().zip(&g.width_m).zip(&g.detection) {
             if w.is_finite() {
-                events.push((*t, Event::Json("/gripper/width", json!({"timestamp": stamp(*t), "width_m": w,
-                    "left_marker_seen": d & 1 != 0, "right_marker_seen": d & 2 != 0}))));
+                events.push((
+                    *t,
+                    Event::Json(
+                        "/gripper/width",
+                        json!({"timestamp": stamp(*t), "width_m": w,
+                    "left_marker_seen": d & 1 != 0, "right_marker_seen": d & 2 != 0}),
+                    ),
+                ));
             }
         }
     }
     // Quality flags as log lines at the time they start.
     if !ep.meta.complete {
-        let why = ep.meta.incomplete_reason.clone().unwrap_or_else(|| "no reason recorded".into());
-        events.push((0.0, Event::Json("/quality", log(0.0, 3, format!("recording incomplete: {why}")))));
+        let why = ep
+            .meta
+            .incomplete_reason
+            .clone()
+            .unwrap_or_else(|| "no reason recorded".into());
+        events.push((
+            0.0,
+            Event::Json(
+                "/quality",
+                log(0.0, 3, format!("recording incomplete: {why}")),
+            ),
+        ));
     }
     let mut start = None;
     for (i, f) in ep.pose_filled.iter().chain(std::iter::once(&0)).enumerate() {
@@ -207,27 +262,70 @@ pub fn export_mcap(input: &Path, out: &Path, opts: &McapOptions) -> Result<McapS
             (None, true) => start = Some(i),
             (Some(s), false) => {
                 let t = times.get(s).copied().unwrap_or(0.0);
-                events.push((t, Event::Json("/quality", log(t, 3, format!("poses re-filled by interpolation at steps {s}..{}", i - 1)))));
+                events.push((
+                    t,
+                    Event::Json(
+                        "/quality",
+                        log(
+                            t,
+                            3,
+                            format!("poses re-filled by interpolation at steps {s}..{}", i - 1),
+                        ),
+                    ),
+                ));
                 start = None;
             }
             _ => {}
         }
     }
     if let Some(q) = &ep.meta.quality {
-        for f in q.get("flags").and_then(|f| f.as_array()).into_iter().flatten() {
+        for f in q
+            .get("flags")
+            .and_then(|f| f.as_array())
+            .into_iter()
+            .flatten()
+        {
             let t = f.get("start_s").and_then(Value::as_f64).unwrap_or(0.0);
             let kind = f.get("kind").and_then(Value::as_str).unwrap_or("flag");
             let peak = f.get("peak").and_then(Value::as_f64).unwrap_or(f64::NAN);
             let limit = f.get("limit").and_then(Value::as_f64).unwrap_or(f64::NAN);
             let end = f.get("end_s").and_then(Value::as_f64).unwrap_or(t);
-            events.push((t, Event::Json("/quality", log(t, 3, format!("{kind} flag {t:.3}..{end:.3} s: peak {peak:.4}, limit {limit:.4}")))));
+            events.push((
+                t,
+                Event::Json(
+                    "/quality",
+                    log(
+                        t,
+                        3,
+                        format!("{kind} flag {t:.3}..{end:.3} s: peak {peak:.4}, limit {limit:.4}"),
+                    ),
+                ),
+            ));
         }
         let passed = q.get("passed").and_then(Value::as_bool);
-        let failures: Vec<String> = q.get("failures").and_then(|f| f.as_array()).into_iter().flatten()
-            .filter_map(|v| v.as_str().map(str::to_string)).collect();
+        let failures: Vec<String> = q
+            .get("failures")
+            .and_then(|f| f.as_array())
+            .into_iter()
+            .flatten()
+            .filter_map(|v| v.as_str().map(str::to_string))
+            .collect();
         match passed {
-            Some(true) => events.push((0.0, Event::Json("/quality", log(0.0, 2, "quality check passed".into())))),
-            Some(false) => events.push((0.0, Event::Json("/quality", log(0.0, 4, format!("quality check failed: {}", failures.join("; ")))))),
+            Some(true) => events.push((
+                0.0,
+                Event::Json("/quality", log(0.0, 2, "quality check passed".into())),
+            )),
+            Some(false) => events.push((
+                0.0,
+                Event::Json(
+                    "/quality",
+                    log(
+                        0.0,
+                        4,
+                        format!("quality check failed: {}", failures.join("; ")),
+                    ),
+                ),
+            )),
             None => {}
         }
     }
@@ -244,7 +342,12 @@ pub fn export_mcap(input: &Path, out: &Path, opts: &McapOptions) -> Result<McapS
     };
     atomic::commit(&partial, out)?;
     let bytes = std::fs::metadata(out).map(|m| m.len()).unwrap_or(0);
-    Ok(McapSummary { input: input.to_path_buf(), output: out.to_path_buf(), topics, bytes })
+    Ok(McapSummary {
+        input: input.to_path_buf(),
+        output: out.to_path_buf(),
+        topics,
+        bytes,
+    })
 }
 
 fn write_file(
@@ -262,14 +365,42 @@ fn write_file(
         .create(BufWriter::new(file))
         .map_err(ExportError::from)?;
     let topics: [(&str, &str, Value); 9] = [
-        ("/camera/front", "foxglove.CompressedImage", schemas::compressed_image()),
+        (
+            "/camera/front",
+            "foxglove.CompressedImage",
+            schemas::compressed_image(),
+        ),
         ("/tf", "foxglove.FrameTransform", schemas::frame_transform()),
-        ("/tracker/pose", "foxglove.PoseInFrame", schemas::pose_in_frame()),
-        ("/tracker/raw", "foxglove.PoseInFrame", schemas::pose_in_frame()),
-        ("/tcp/pose", "foxglove.PoseInFrame", schemas::pose_in_frame()),
-        ("/tcp/relative", "foxglove.PoseInFrame", schemas::pose_in_frame()),
-        ("/joint_states", "fastumi.JointState", schemas::joint_state()),
-        ("/gripper/width", "fastumi.GripperWidth", schemas::gripper_width()),
+        (
+            "/tracker/pose",
+            "foxglove.PoseInFrame",
+            schemas::pose_in_frame(),
+        ),
+        (
+            "/tracker/raw",
+            "foxglove.PoseInFrame",
+            schemas::pose_in_frame(),
+        ),
+        (
+            "/tcp/pose",
+            "foxglove.PoseInFrame",
+            schemas::pose_in_frame(),
+        ),
+        (
+            "/tcp/relative",
+            "foxglove.PoseInFrame",
+            schemas::pose_in_frame(),
+        ),
+        (
+            "/joint_states",
+            "fastumi.JointState",
+            schemas::joint_state(),
+        ),
+        (
+            "/gripper/width",
+            "fastumi.GripperWidth",
+            schemas::gripper_width(),
+        ),
         ("/quality", "foxglove.Log", schemas::log()),
     ];
     // Only topics that get messages get a channel.
@@ -286,13 +417,20 @@ fn write_file(
             continue;
         }
         let data = serde_json::to_vec(schema).map_err(ExportError::from)?;
-        let sid = w.add_schema(name, "jsonschema", &data).map_err(ExportError::from)?;
-        let cid = w.add_channel(sid, topic, "json", &BTreeMap::new()).map_err(ExportError::from)?;
+        let sid = w
+            .add_schema(name, "jsonschema", &data)
+            .map_err(ExportError::from)?;
+        let cid = w
+            .add_channel(sid, topic, "json", &BTreeMap::new())
+            .map_err(ExportError::from)?;
         channels.insert(topic, cid);
     }
     let (out_w, out_h) = opts.size.resolve(info.width, info.height);
     if out_w > u16::MAX as u32 || out_h > u16::MAX as u32 {
-        return Err(Error::config("--size", "images larger than 65535 px do not fit a JPEG"));
+        return Err(Error::config(
+            "--size",
+            "images larger than 65535 px do not fit a JPEG",
+        ));
     }
     let b64 = base64::engine::general_purpose::STANDARD;
     let mut counts: BTreeMap<String, u64> = BTreeMap::new();
@@ -310,21 +448,34 @@ fn write_file(
                     .encode(&frame, out_w as u16, out_h as u16, color)
                     .map_err(ExportError::from)?;
                 let msg = json!({"timestamp": stamp(*t), "frame_id": "camera", "format": "jpeg", "data": b64.encode(&jpeg)});
-                ("/camera/front", serde_json::to_vec(&msg).map_err(ExportError::from)?)
+                (
+                    "/camera/front",
+                    serde_json::to_vec(&msg).map_err(ExportError::from)?,
+                )
             }
             Event::Json(topic, v) => (*topic, serde_json::to_vec(v).map_err(ExportError::from)?),
         };
-        let Some(&channel_id) = channels.get(topic) else { continue };
+        let Some(&channel_id) = channels.get(topic) else {
+            continue;
+        };
         let ns = (t.max(0.0) * 1e9).round() as u64;
         w.write_to_known_channel(
-            &MessageHeader { channel_id, sequence: seq as u32, log_time: ns, publish_time: ns },
+            &MessageHeader {
+                channel_id,
+                sequence: seq as u32,
+                log_time: ns,
+                publish_time: ns,
+            },
             &body,
         )
         .map_err(ExportError::from)?;
         *counts.entry(topic.to_string()).or_default() += 1;
     }
     w.finish().map_err(ExportError::from)?;
-    let file = w.into_inner().into_inner().map_err(|e| Error::io("writing", path, e.into_error()))?;
+    let file = w
+        .into_inner()
+        .into_inner()
+        .map_err(|e| Error::io("writing", path, e.into_error()))?;
     file.sync_all().map_err(|e| Error::io("syncing", path, e))?;
     Ok(counts)
 }

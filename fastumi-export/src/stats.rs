@@ -71,7 +71,10 @@ fn quantile_sorted(sorted: &[f64], q: f64) -> f64 {
     let h = last as f64 * q;
     let lo = h.floor() as usize;
     let hi = (lo + 1).min(last);
-    let (a, b) = (sorted.get(lo).copied().unwrap_or(f64::NAN), sorted.get(hi).copied().unwrap_or(f64::NAN));
+    let (a, b) = (
+        sorted.get(lo).copied().unwrap_or(f64::NAN),
+        sorted.get(hi).copied().unwrap_or(f64::NAN),
+    );
     a + (h - lo as f64) * (b - a)
 }
 
@@ -184,7 +187,12 @@ impl ImageStats {
         for h in &self.hist {
             let n: u64 = h.iter().sum();
             let nf = n.max(1) as f64;
-            let mean = h.iter().enumerate().map(|(v, &c)| v as f64 * c as f64).sum::<f64>() / nf;
+            let mean = h
+                .iter()
+                .enumerate()
+                .map(|(v, &c)| v as f64 * c as f64)
+                .sum::<f64>()
+                / nf;
             let var = h
                 .iter()
                 .enumerate()
@@ -203,7 +211,10 @@ impl ImageStats {
                 f64::NAN
             };
             let first = h.iter().position(|&c| c > 0).map_or(f64::NAN, |v| v as f64);
-            let last = h.iter().rposition(|&c| c > 0).map_or(f64::NAN, |v| v as f64);
+            let last = h
+                .iter()
+                .rposition(|&c| c > 0)
+                .map_or(f64::NAN, |v| v as f64);
             s.min.push(first / 255.0);
             s.max.push(last / 255.0);
             s.mean.push(mean / 255.0);
@@ -241,21 +252,32 @@ mod tests {
         for (a, b) in q.iter().zip([1.04, 1.4, 3.0, 7.6, 9.76]) {
             assert!((a - b).abs() < 1e-9, "{q:?}");
         }
-        assert_eq!((st.min[0], st.max[0], st.mean[0], st.count), (1.0, 10.0, 4.0, 5));
+        assert_eq!(
+            (st.min[0], st.max[0], st.mean[0], st.count),
+            (1.0, 10.0, 4.0, 5)
+        );
         assert!((st.std[0] - 10.0f64.sqrt()).abs() < 1e-12);
     }
 
     #[test]
     fn image_histogram_stats_match_the_same_values_as_a_vector() {
         let frames: Vec<Vec<u8>> = (0..3u8)
-            .map(|k| (0..12u8).map(|i| i.wrapping_mul(37).wrapping_add(k * 11)).collect())
+            .map(|k| {
+                (0..12u8)
+                    .map(|i| i.wrapping_mul(37).wrapping_add(k * 11))
+                    .collect()
+            })
             .collect();
         let mut img = ImageStats::default();
         let mut per_channel = VectorStats::new(3);
         for f in &frames {
             img.push(f);
             for px in f.chunks_exact(3) {
-                per_channel.push(&[px[0] as f32 / 255.0, px[1] as f32 / 255.0, px[2] as f32 / 255.0]);
+                per_channel.push(&[
+                    px[0] as f32 / 255.0,
+                    px[1] as f32 / 255.0,
+                    px[2] as f32 / 255.0,
+                ]);
             }
         }
         let (a, b) = (img.compute(), per_channel.compute());

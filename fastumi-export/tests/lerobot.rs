@@ -20,7 +20,8 @@ const VALIDATE: &str = include_str!("validate_lerobot.py");
 
 fn options(target: ConvertTarget) -> LerobotOptions {
     let model = robots::by_name("xarm6").unwrap();
-    let kinematics = Kinematics::new(&model, pose_from_xyz_rpy([0.0, 0.0, 0.172], [0.0; 3])).unwrap();
+    let kinematics =
+        Kinematics::new(&model, pose_from_xyz_rpy([0.0, 0.0, 0.172], [0.0; 3])).unwrap();
     let convert = ConvertOptions {
         target,
         frames: fastumi_sdk::sim::sim_rig_frames(),
@@ -31,7 +32,13 @@ fn options(target: ConvertTarget) -> LerobotOptions {
         relative: RelativeMode::Consecutive,
         copy_images: false,
     };
-    let mut o = LerobotOptions::new(convert, Tasks { default: Some("pick up the cube".into()), ..Default::default() });
+    let mut o = LerobotOptions::new(
+        convert,
+        Tasks {
+            default: Some("pick up the cube".into()),
+            ..Default::default()
+        },
+    );
     o.size = ImageSize::Native;
     o
 }
@@ -41,7 +48,15 @@ fn validate(out: &Path, sources: &[&PathBuf]) {
         return;
     };
     let list: Vec<String> = sources.iter().map(|p| p.display().to_string()).collect();
-    let o = run_python(&py, VALIDATE, &[&out.display().to_string(), &serde_json::to_string(&list).unwrap(), "35"]);
+    let o = run_python(
+        &py,
+        VALIDATE,
+        &[
+            &out.display().to_string(),
+            &serde_json::to_string(&list).unwrap(),
+            "35",
+        ],
+    );
     assert!(o.contains("lerobot ok"), "{o}");
     eprintln!("{o}");
 }
@@ -66,12 +81,21 @@ fn a_recorded_session_exports_to_a_dataset_the_python_tools_accept() {
     let s = export_lerobot(&files, &out, &opts, &|_| {}).unwrap();
     assert_eq!((s.exported, s.failed, s.frames, s.fps), (3, 0, 21, 20));
     assert_eq!((s.data_files, s.video_files), (1, 1));
-    let info: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("meta/info.json")).unwrap()).unwrap();
+    let info: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("meta/info.json")).unwrap())
+            .unwrap();
     assert_eq!(info["robot_type"], "xarm6");
     assert_eq!(info["total_tasks"], 2);
-    assert_eq!(info["features"]["observation.state"]["shape"], serde_json::json!([8]));
+    assert_eq!(
+        info["features"]["observation.state"]["shape"],
+        serde_json::json!([8])
+    );
     // Nothing is left under a temporary name, and an existing dataset is never overwritten.
-    let leftovers: Vec<_> = std::fs::read_dir(&dir).unwrap().filter_map(|e| e.ok()).filter(|e| e.file_name().to_string_lossy().contains(".partial")).collect();
+    let leftovers: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .filter(|e| e.file_name().to_string_lossy().contains(".partial"))
+        .collect();
     assert!(leftovers.is_empty());
     assert!(export_lerobot(&files, &out, &opts, &|_| {}).is_err());
     validate(&out, &files.iter().collect::<Vec<_>>());
@@ -121,7 +145,13 @@ fn bad_episodes_are_named_and_the_others_still_exported() {
     malformed_episode(&mismatched, Some(5), 7);
     sim_episode(&no_width, 6, 1.0, false);
     sim_episode(&good4, 4, 2.0, true);
-    let files = vec![good0.clone(), no_images.clone(), mismatched.clone(), no_width.clone(), good4.clone()];
+    let files = vec![
+        good0.clone(),
+        no_images.clone(),
+        mismatched.clone(),
+        no_width.clone(),
+        good4.clone(),
+    ];
     let out = dir.join("dataset");
     let events = std::sync::Mutex::new(0usize);
     let opts = options(ConvertTarget::Tcp);
@@ -151,7 +181,12 @@ fn bad_episodes_are_named_and_the_others_still_exported() {
     let e = export_lerobot(&[no_width.clone()], &none, &opts, &|_| {}).unwrap_err();
     assert!(e.to_string().contains("no gripper width track"), "{e}");
     assert!(!none.exists());
-    assert!(std::fs::read_dir(&dir).unwrap().all(|e| !e.unwrap().file_name().to_string_lossy().contains(".partial")));
+    assert!(std::fs::read_dir(&dir).unwrap().all(|e| {
+        !e.unwrap()
+            .file_name()
+            .to_string_lossy()
+            .contains(".partial")
+    }));
 }
 
 #[test]
@@ -166,13 +201,23 @@ fn the_state_is_the_same_conversion_as_fastumi_convert() {
     let out = dir.join("dataset");
     export_lerobot(std::slice::from_ref(&ep), &out, &opts, &|_| {}).unwrap();
     let file = std::fs::File::open(out.join("data/chunk-000/file-000.parquet")).unwrap();
-    let reader = parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder::try_new(file).unwrap().build().unwrap();
+    let reader = parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder::try_new(file)
+        .unwrap()
+        .build()
+        .unwrap();
     let mut state = Vec::new();
     for batch in reader {
         let batch = batch.unwrap();
         let col = batch.column_by_name("observation.state").unwrap();
-        let list = col.as_any().downcast_ref::<arrow_array::FixedSizeListArray>().unwrap();
-        let values = list.values().as_any().downcast_ref::<arrow_array::Float32Array>().unwrap();
+        let list = col
+            .as_any()
+            .downcast_ref::<arrow_array::FixedSizeListArray>()
+            .unwrap();
+        let values = list
+            .values()
+            .as_any()
+            .downcast_ref::<arrow_array::Float32Array>()
+            .unwrap();
         state.extend(values.values().iter().copied());
     }
     let want: Vec<f32> = converted.qpos.data.iter().map(|v| *v as f32).collect();

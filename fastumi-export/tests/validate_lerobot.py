@@ -3,8 +3,15 @@
 argv: dataset dir, JSON list of the source episode files (in episode_index order), min PSNR.
 Reads every parquet with pyarrow (schema checked), decodes every frame of every mp4 with
 PyAV, looks each data row up at from_timestamp + timestamp (tolerance 1e-4 s, LeRobot's),
-compares the decoded image with the episode's frame (PSNR), and recomputes stats.json and
-the per-episode stats with numpy.
+compares the decoded image with the episode's frame, and recomputes stats.json and the
+per-episode stats with numpy.
+
+Image quality, two checks: the decoded luma (BT.601, what the codec spends most of its
+bits on) must reach min PSNR against the source's; and the decoded RGB may lose at most
+4 dB more than the yuv420p pixel format alone (a round trip through FFmpeg's scaler with no
+codec), which catches a wrong colour matrix, range or channel order (those cost far more).
+yuv420p is LeRobot's format; on these small synthetic frames with saturated colour edges
+its chroma subsampling alone caps RGB PSNR near 31-34 dB, whatever the codec.
 """
 import json, sys, os
 import numpy as np, pyarrow as pa, pyarrow.parquet as pq, av, h5py
@@ -88,7 +95,19 @@ for (c, f) in sorted({(e[f"videos/{key}/chunk_index"], e[f"videos/{key}/file_ind
         assert st.codec_context.name in ("av1", "libdav1d", "libaom-av1"), st.codec_context.name
         frames = [(float(fr.pts * st.time_base), fr.to_ndarray(format="rgb24")) for fr in cont.decode(st)]
     decoded[(c, f)] = frames
-worst = 1e9
+def psnr(a, b):
+    mse = np.mean((a.astype(np.float64) - b.astype(np.float64)) ** 2)
+    return 99.0 if mse == 0 else 10 * np.log10(255.0 ** 2 / mse)
+
+def luma(rgb):
+    r, g, b = [rgb[..., i].astype(np.float64) for i in range(3)]
+    return 16 + (65.481 * r + 128.553 * g + 24.966 * b) / 255
+
+def yuv420_round_trip(rgb):
+    f = av.VideoFrame.from_ndarray(np.ascontiguousarray(rgb), format="rgb24")
+    return f.reformat(format="yuv420p").reformat(format="rgb24").to_ndarray()
+
+worst_y = worst_gap = worst_rgb = 1e9
 checked = 0
 img_all = []
 for e, src in zip(eps, sources):
@@ -107,12 +126,15 @@ for e, src in zip(eps, sources):
         q = e[f"videos/{key}/from_timestamp"] + ts
         k = int(np.argmin(np.abs(times - q)))
         assert abs(times[k] - q) < 1e-4, (e["episode_index"], j, times[k], q)
-        mse = np.mean((frames[k][1].astype(np.float64) - img[j].astype(np.float64)) ** 2)
-        p = 99.0 if mse == 0 else 10 * np.log10(255.0 ** 2 / mse)
-        worst = min(worst, p)
+        dec = frames[k][1]
+        rgb = psnr(dec, img[j])
+        worst_rgb = min(worst_rgb, rgb)
+        worst_gap = min(worst_gap, rgb - psnr(yuv420_round_trip(img[j]), img[j]))
+        worst_y = min(worst_y, psnr(luma(dec), luma(img[j])))
         checked += 1
 assert checked == info["total_frames"]
-assert worst >= min_psnr, f"worst PSNR {worst:.2f} dB < {min_psnr}"
+assert worst_y >= min_psnr, f"worst luma PSNR {worst_y:.2f} dB < {min_psnr}"
+assert worst_gap >= -4.0, f"the codec loses {-worst_gap:.2f} dB more than yuv420p alone"
 
 # Stats: numpy on the same data.
 def np_stats(x):
@@ -149,4 +171,5 @@ for e in eps:
     for s, v in want.items():
         close(f"episode {e['episode_index']} state/{s}", e[f"stats/observation.state/{s}"], v)
 print(f"lerobot ok: {len(eps)} episodes, {checked} frames, {len(data_files)} data files, "
-      f"{len(decoded)} video files, worst PSNR {worst:.2f} dB")
+      f"{len(decoded)} video files, worst PSNR luma {worst_y:.2f} dB, RGB {worst_rgb:.2f} dB "
+      f"({worst_gap:+.2f} dB against yuv420p alone)")

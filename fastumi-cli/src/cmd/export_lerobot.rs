@@ -100,9 +100,11 @@ pub fn run(args: Args) -> CmdResult {
         )
         .into());
     }
-    let target = ConvertTarget::parse(&args.state).map_err(|e| e.to_string().replace("--to", "--state"))?;
+    let target =
+        ConvertTarget::parse(&args.state).map_err(|e| e.to_string().replace("--to", "--state"))?;
     let relative = RelativeMode::parse(&args.relative, args.window)?;
-    if target != ConvertTarget::RelTcp && (args.window.is_some() || args.relative != "consecutive") {
+    if target != ConvertTarget::RelTcp && (args.window.is_some() || args.relative != "consecutive")
+    {
         return Err("--relative and --window apply to --state rel-tcp only".into());
     }
     let action = ActionMode::parse(&args.action)?;
@@ -111,7 +113,10 @@ pub fn run(args: Args) -> CmdResult {
     if !args.tcp_offset_m.is_finite() {
         return Err("--tcp-offset-m must be finite".into());
     }
-    let kinematics = Kinematics::new(&model, pose_from_xyz_rpy([0.0, 0.0, args.tcp_offset_m], [0.0; 3]))?;
+    let kinematics = Kinematics::new(
+        &model,
+        pose_from_xyz_rpy([0.0, 0.0, args.tcp_offset_m], [0.0; 3]),
+    )?;
     let files = episode_files(&args.inputs)?;
     let frames = match &args.rig {
         Some(p) => frames_from_rig_file(p)?,
@@ -164,7 +169,10 @@ pub fn run(args: Args) -> CmdResult {
         LerobotEvent::Frames { index, done, total } => {
             let all = encoded.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
             let rate = all as f64 / started.elapsed().as_secs_f64().max(1e-3);
-            let name = files.get(index).map(|f| f.display().to_string()).unwrap_or_default();
+            let name = files
+                .get(index)
+                .map(|f| f.display().to_string())
+                .unwrap_or_default();
             bar.set_message(format!("{name}: frame {done}/{total}, {rate:.1} frames/s"));
         }
         LerobotEvent::EpisodeDone { path, error, .. } => {
@@ -192,7 +200,10 @@ pub fn run(args: Args) -> CmdResult {
                 ]
             })
             .collect();
-        print_table(&["episode", "status", "episode_index", "frames", "error"], &rows);
+        print_table(
+            &["episode", "status", "episode_index", "frames", "error"],
+            &rows,
+        );
         println!(
             "{} exported ({} frames at {} fps, {} data / {} video files), {} failed, {:.2} s -> {}",
             summary.exported,

@@ -55,7 +55,10 @@ impl ActionMode {
         match s {
             "next-state" => Ok(ActionMode::NextState),
             "state" => Ok(ActionMode::State),
-            other => Err(Error::config("--action", format!("{other:?}: use next-state or state"))),
+            other => Err(Error::config(
+                "--action",
+                format!("{other:?}: use next-state or state"),
+            )),
         }
     }
 }
@@ -80,14 +83,22 @@ impl Tasks {
             )
         })?;
         if let Some((k, _)) = per_episode.iter().find(|(_, v)| v.trim().is_empty()) {
-            return Err(Error::config(path.display().to_string(), format!("{k}: empty task")));
+            return Err(Error::config(
+                path.display().to_string(),
+                format!("{k}: empty task"),
+            ));
         }
-        Ok(Tasks { default, per_episode })
+        Ok(Tasks {
+            default,
+            per_episode,
+        })
     }
 
     /// The task of `episode`, or an error naming it.
     pub fn of(&self, episode: &Path) -> Result<String> {
-        let name = episode.file_name().map(|n| n.to_string_lossy().into_owned());
+        let name = episode
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned());
         let full = episode.display().to_string();
         self.per_episode
             .get(&full)
@@ -95,7 +106,10 @@ impl Tasks {
             .or(self.default.as_ref())
             .cloned()
             .ok_or_else(|| {
-                Error::invalid_data(full, "no task for this episode (give --task or list it in --tasks)")
+                Error::invalid_data(
+                    full,
+                    "no task for this episode (give --task or list it in --tasks)",
+                )
             })
     }
 }
@@ -137,7 +151,10 @@ impl LerobotOptions {
             convert,
             action: ActionMode::NextState,
             tasks,
-            size: ImageSize::Fixed { width: 224, height: 224 },
+            size: ImageSize::Fixed {
+                width: 224,
+                height: 224,
+            },
             fps: None,
             video: VideoSettings::default(),
             jobs: 2,
@@ -233,7 +250,10 @@ pub fn export_lerobot(
     }
     atomic::refuse_existing(out, "--out")?;
     if !(opts.data_file_mb > 0.0 && opts.video_file_mb > 0.0 && opts.chunks_size > 0) {
-        return Err(Error::config("file sizes", "data/video file sizes and chunks size must be > 0"));
+        return Err(Error::config(
+            "file sizes",
+            "data/video file sizes and chunks size must be > 0",
+        ));
     }
     let fps = match opts.fps {
         Some(0) => return Err(Error::config("--fps", "must be > 0")),
@@ -283,7 +303,11 @@ pub fn export_lerobot(
                         }
                     }
                     let r = prepare::prepare(path, opts, video, &|done, total| {
-                        progress(LerobotEvent::Frames { index: i, done, total })
+                        progress(LerobotEvent::Frames {
+                            index: i,
+                            done,
+                            total,
+                        })
                     });
                     if tx.send((i, r)).is_err() {
                         break;
@@ -312,7 +336,8 @@ pub fn export_lerobot(
                         Ok(p) if write_error.is_none() => {
                             let frames = p.frames;
                             let psnr = p.video.yuv_psnr_db();
-                            let (se, n, bytes) = (p.video.squared_error, p.video.compared, p.video.bytes());
+                            let (se, n, bytes) =
+                                (p.video.squared_error, p.video.compared, p.video.bytes());
                             match sink.append(p) {
                                 Ok(index) => {
                                     o.frames = frames;
@@ -348,9 +373,16 @@ pub fn export_lerobot(
         let _ = std::fs::remove_dir_all(&partial);
         let first = outcomes
             .iter()
-            .find_map(|o| o.error.as_ref().map(|e| format!("{}: {e}", o.input.display())))
+            .find_map(|o| {
+                o.error
+                    .as_ref()
+                    .map(|e| format!("{}: {e}", o.input.display()))
+            })
             .unwrap_or_default();
-        return Err(Error::invalid_data("export", format!("no episode could be exported ({first})")));
+        return Err(Error::invalid_data(
+            "export",
+            format!("no episode could be exported ({first})"),
+        ));
     }
     let files = match sink.finish() {
         Ok(f) => f,

@@ -28,9 +28,10 @@ pub struct Prepared {
 /// The names of the state's components (`names` in info.json).
 pub fn state_names(convert: &fastumi_sdk::convert::ConvertOptions) -> Vec<String> {
     let mut names: Vec<String> = match convert.target {
-        ConvertTarget::Tcp | ConvertTarget::RelTcp => {
-            ["x", "y", "z", "qx", "qy", "qz", "qw"].iter().map(|s| s.to_string()).collect()
-        }
+        ConvertTarget::Tcp | ConvertTarget::RelTcp => ["x", "y", "z", "qx", "qy", "qz", "qw"]
+            .iter()
+            .map(|s| s.to_string())
+            .collect(),
         ConvertTarget::Joint => convert.kinematics.joint_names().to_vec(),
     };
     names.push("gripper".into());
@@ -58,8 +59,12 @@ pub fn episode_rate_hz(ep: &Episode) -> Option<f64> {
 /// The dataset fps when none is given: the first readable episode's rate, rounded.
 pub fn first_rate(paths: &[PathBuf]) -> Result<u32> {
     for p in paths {
-        let Ok(reader) = EpisodeReader::open(p) else { continue };
-        let Ok(ep) = reader.read_without_images() else { continue };
+        let Ok(reader) = EpisodeReader::open(p) else {
+            continue;
+        };
+        let Ok(ep) = reader.read_without_images() else {
+            continue;
+        };
         if let Some(r) = episode_rate_hz(&ep) {
             let fps = r.round();
             if fps >= 1.0 && fps <= 1000.0 {
@@ -109,13 +114,21 @@ fn prepare_inner(
         return Err(bad("the episode has no steps".into()));
     }
     if info.frames == 0 {
-        return Err(bad(format!("the episode has no images ({n} steps, 0 frames)")));
+        return Err(bad(format!(
+            "the episode has no images ({n} steps, 0 frames)"
+        )));
     }
     if info.frames != n {
-        return Err(bad(format!("{} frames for {n} steps (observations/qpos rows)", info.frames)));
+        return Err(bad(format!(
+            "{} frames for {n} steps (observations/qpos rows)",
+            info.frames
+        )));
     }
     if ep.action.rows() != n {
-        return Err(bad(format!("{} action rows for {n} steps", ep.action.rows())));
+        return Err(bad(format!(
+            "{} action rows for {n} steps",
+            ep.action.rows()
+        )));
     }
     if ep.qpos.layout != QposLayout::Pose {
         return Err(bad(format!(
@@ -130,7 +143,10 @@ fn prepare_inner(
             ));
         }
         Some(g) if g.width_m.len() != n => {
-            return Err(bad(format!("gripper width track has {} rows for {n} steps", g.width_m.len())));
+            return Err(bad(format!(
+                "gripper width track has {} rows for {n} steps",
+                g.width_m.len()
+            )));
         }
         Some(g) => {
             if let Some(i) = g.width_m.iter().position(|w| !w.is_finite()) {
@@ -151,7 +167,11 @@ fn prepare_inner(
     let mut state = Vec::with_capacity(n * dim);
     for (i, v) in steps.table.data.iter().enumerate() {
         if !v.is_finite() {
-            return Err(bad(format!("converted state row {}, column {} is {v}", i / dim, i % dim)));
+            return Err(bad(format!(
+                "converted state row {}, column {} is {v}",
+                i / dim,
+                i % dim
+            )));
         }
         state.push(*v as f32);
     }
@@ -184,7 +204,10 @@ fn prepare_inner(
     }
     let video = encoder.finish()?;
     if video.samples.len() != n {
-        return Err(bad(format!("the encoder returned {} frames for {n}", video.samples.len())));
+        return Err(bad(format!(
+            "the encoder returned {} frames for {n}",
+            video.samples.len()
+        )));
     }
     Ok(Prepared {
         path: path.to_path_buf(),

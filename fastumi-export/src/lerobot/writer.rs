@@ -52,9 +52,15 @@ struct FileIndex {
 impl FileIndex {
     fn next(self, chunks_size: usize) -> Self {
         if self.file + 1 >= chunks_size {
-            FileIndex { chunk: self.chunk + 1, file: 0 }
+            FileIndex {
+                chunk: self.chunk + 1,
+                file: 0,
+            }
         } else {
-            FileIndex { chunk: self.chunk, file: self.file + 1 }
+            FileIndex {
+                chunk: self.chunk,
+                file: self.file + 1,
+            }
         }
     }
 
@@ -124,7 +130,11 @@ pub struct DatasetWriter {
 fn data_schema(dim: usize) -> Arc<Schema> {
     let item = Arc::new(Field::new("item", DataType::Float32, true));
     Arc::new(Schema::new(vec![
-        Field::new("observation.state", DataType::FixedSizeList(item.clone(), dim as i32), true),
+        Field::new(
+            "observation.state",
+            DataType::FixedSizeList(item.clone(), dim as i32),
+            true,
+        ),
         Field::new("action", DataType::FixedSizeList(item, dim as i32), true),
         Field::new("timestamp", DataType::Float32, true),
         Field::new("frame_index", DataType::Int64, true),
@@ -145,7 +155,8 @@ fn write_parquet(path: &Path, batch: &RecordBatch) -> Result<()> {
         std::fs::create_dir_all(dir).map_err(io(dir))?;
     }
     let file = File::create(path).map_err(io(path))?;
-    let mut w = ArrowWriter::try_new(file, batch.schema(), Some(props())).map_err(ExportError::from)?;
+    let mut w =
+        ArrowWriter::try_new(file, batch.schema(), Some(props())).map_err(ExportError::from)?;
     w.write(batch).map_err(ExportError::from)?;
     w.close().map_err(ExportError::from)?;
     Ok(())
@@ -182,7 +193,9 @@ impl DatasetWriter {
             episodes: Vec::new(),
             total_frames: 0,
             image: ImageStats::default(),
-            scalars: (0..DEFAULT_FEATURES.len()).map(|_| VectorStats::new(1)).collect(),
+            scalars: (0..DEFAULT_FEATURES.len())
+                .map(|_| VectorStats::new(1))
+                .collect(),
         })
     }
 
@@ -192,13 +205,19 @@ impl DatasetWriter {
         let ctx = p.path.display().to_string();
         let dim = self.names.len();
         if p.dim != dim {
-            return Err(Error::invalid_data(&ctx, format!("state of {} columns, the dataset has {dim}", p.dim)));
+            return Err(Error::invalid_data(
+                &ctx,
+                format!("state of {} columns, the dataset has {dim}", p.dim),
+            ));
         }
         let size = (p.video.width, p.video.height);
         if *self.video_size.get_or_insert(size) != size {
             return Err(Error::invalid_data(
                 &ctx,
-                format!("{}x{} images, the dataset has {:?}", size.0, size.1, self.video_size),
+                format!(
+                    "{}x{} images, the dataset has {:?}",
+                    size.0, size.1, self.video_size
+                ),
             ));
         }
         let episode_index = self.episodes.len();
@@ -231,16 +250,28 @@ impl DatasetWriter {
                 std::fs::create_dir_all(dir).map_err(io(dir))?;
             }
             let file = File::create(&path).map_err(io(&path))?;
-            let writer = ArrowWriter::try_new(file, data_schema(dim), Some(props())).map_err(ExportError::from)?;
-            self.data = Some(DataFile { at, writer, rows: 0 });
+            let writer = ArrowWriter::try_new(file, data_schema(dim), Some(props()))
+                .map_err(ExportError::from)?;
+            self.data = Some(DataFile {
+                at,
+                writer,
+                rows: 0,
+            });
             self.data_files += 1;
         }
-        let timestamps: Vec<f32> = (0..n).map(|i| (i as f64 / self.fps as f64) as f32).collect();
+        let timestamps: Vec<f32> = (0..n)
+            .map(|i| (i as f64 / self.fps as f64) as f32)
+            .collect();
         let item = Arc::new(Field::new("item", DataType::Float32, true));
         let list = |v: &[f32]| -> Result<ArrayRef> {
             Ok(Arc::new(
-                FixedSizeListArray::try_new(item.clone(), dim as i32, Arc::new(Float32Array::from(v.to_vec())), None)
-                    .map_err(ExportError::from)?,
+                FixedSizeListArray::try_new(
+                    item.clone(),
+                    dim as i32,
+                    Arc::new(Float32Array::from(v.to_vec())),
+                    None,
+                )
+                .map_err(ExportError::from)?,
             ))
         };
         let frame_index: Vec<i64> = (0..n as i64).collect();
@@ -258,7 +289,10 @@ impl DatasetWriter {
             ],
         )
         .map_err(ExportError::from)?;
-        let data = self.data.as_mut().ok_or_else(|| Error::invalid_data("dataset", "no data file"))?;
+        let data = self
+            .data
+            .as_mut()
+            .ok_or_else(|| Error::invalid_data("dataset", "no data file"))?;
         data.writer.write(&batch).map_err(ExportError::from)?;
         // One row group per episode, as LeRobot writes them.
         data.writer.flush().map_err(ExportError::from)?;
@@ -267,7 +301,11 @@ impl DatasetWriter {
 
         // Video: roll over by size, or when the codec configuration changes.
         let roll = match &self.video {
-            Some(v) => v.mp4.frames() > 0 && (v.mp4.bytes() + p.video.bytes() >= self.video_limit || !v.mp4.accepts(&p.video)),
+            Some(v) => {
+                v.mp4.frames() > 0
+                    && (v.mp4.bytes() + p.video.bytes() >= self.video_limit
+                        || !v.mp4.accepts(&p.video))
+            }
             None => false,
         };
         if roll {
@@ -280,10 +318,16 @@ impl DatasetWriter {
             if let Some(dir) = path.parent() {
                 std::fs::create_dir_all(dir).map_err(io(dir))?;
             }
-            self.video = Some(VideoFile { at, mp4: Mp4Writer::create(&path, self.fps)? });
+            self.video = Some(VideoFile {
+                at,
+                mp4: Mp4Writer::create(&path, self.fps)?,
+            });
             self.video_files += 1;
         }
-        let v = self.video.as_mut().ok_or_else(|| Error::invalid_data("dataset", "no video file"))?;
+        let v = self
+            .video
+            .as_mut()
+            .ok_or_else(|| Error::invalid_data("dataset", "no video file"))?;
         let from_frame = v.mp4.frames();
         v.mp4.append(&p.video)?;
         let video_at = v.at;
@@ -295,7 +339,9 @@ impl DatasetWriter {
             state.push(s);
             action.push(a);
         }
-        let mut scalars: Vec<VectorStats> = (0..DEFAULT_FEATURES.len()).map(|_| VectorStats::new(1)).collect();
+        let mut scalars: Vec<VectorStats> = (0..DEFAULT_FEATURES.len())
+            .map(|_| VectorStats::new(1))
+            .collect();
         for i in 0..n {
             let row = [
                 timestamps[i],
@@ -338,7 +384,8 @@ impl DatasetWriter {
     fn close_data(&mut self) -> Result<()> {
         if let Some(d) = self.data.take() {
             let file = d.writer.into_inner().map_err(ExportError::from)?;
-            file.sync_all().map_err(|e| Error::io("syncing", &self.root, e))?;
+            file.sync_all()
+                .map_err(|e| Error::io("syncing", &self.root, e))?;
         }
         Ok(())
     }
@@ -365,10 +412,14 @@ impl DatasetWriter {
     fn write_episodes(&self) -> Result<()> {
         let fps = self.fps as f64;
         let ints = |f: &dyn Fn(&EpisodeRow) -> i64| -> ArrayRef {
-            Arc::new(Int64Array::from(self.episodes.iter().map(f).collect::<Vec<_>>()))
+            Arc::new(Int64Array::from(
+                self.episodes.iter().map(f).collect::<Vec<_>>(),
+            ))
         };
         let floats = |f: &dyn Fn(&EpisodeRow) -> f64| -> ArrayRef {
-            Arc::new(Float64Array::from(self.episodes.iter().map(f).collect::<Vec<_>>()))
+            Arc::new(Float64Array::from(
+                self.episodes.iter().map(f).collect::<Vec<_>>(),
+            ))
         };
         let mut tasks = ListBuilder::new(StringBuilder::new());
         for e in &self.episodes {
@@ -377,30 +428,61 @@ impl DatasetWriter {
         }
         let vk = format!("videos/{VIDEO_KEY}");
         let mut cols: Vec<(String, ArrayRef)> = vec![
-            ("episode_index".into(), Arc::new(Int64Array::from((0..self.episodes.len() as i64).collect::<Vec<_>>()))),
+            (
+                "episode_index".into(),
+                Arc::new(Int64Array::from(
+                    (0..self.episodes.len() as i64).collect::<Vec<_>>(),
+                )),
+            ),
             ("tasks".into(), Arc::new(tasks.finish())),
             ("length".into(), ints(&|e| e.length as i64)),
             ("data/chunk_index".into(), ints(&|e| e.data_at.chunk as i64)),
             ("data/file_index".into(), ints(&|e| e.data_at.file as i64)),
             ("dataset_from_index".into(), ints(&|e| e.from_index as i64)),
-            ("dataset_to_index".into(), ints(&|e| (e.from_index + e.length as u64) as i64)),
-            (format!("{vk}/chunk_index"), ints(&|e| e.video_at.chunk as i64)),
-            (format!("{vk}/file_index"), ints(&|e| e.video_at.file as i64)),
+            (
+                "dataset_to_index".into(),
+                ints(&|e| (e.from_index + e.length as u64) as i64),
+            ),
+            (
+                format!("{vk}/chunk_index"),
+                ints(&|e| e.video_at.chunk as i64),
+            ),
+            (
+                format!("{vk}/file_index"),
+                ints(&|e| e.video_at.file as i64),
+            ),
             // Exact multiples of 1/fps: the frame index in the file over fps.
-            (format!("{vk}/from_timestamp"), floats(&|e| e.from_frame as f64 / fps)),
-            (format!("{vk}/to_timestamp"), floats(&|e| (e.from_frame + e.length as u64) as f64 / fps)),
+            (
+                format!("{vk}/from_timestamp"),
+                floats(&|e| e.from_frame as f64 / fps),
+            ),
+            (
+                format!("{vk}/to_timestamp"),
+                floats(&|e| (e.from_frame + e.length as u64) as f64 / fps),
+            ),
             ("meta/episodes/chunk_index".into(), ints(&|_| 0)),
             ("meta/episodes/file_index".into(), ints(&|_| 0)),
         ];
         let features = self.episodes.first().map(|e| e.stats.len()).unwrap_or(0);
         for f in 0..features {
-            let Some((name, first, image)) = self.episodes.first().and_then(|e| e.stats.get(f)) else { continue };
-            let per_episode: Vec<&Stats> = self.episodes.iter().filter_map(|e| e.stats.get(f).map(|s| &s.1)).collect();
+            let Some((name, first, image)) = self.episodes.first().and_then(|e| e.stats.get(f))
+            else {
+                continue;
+            };
+            let per_episode: Vec<&Stats> = self
+                .episodes
+                .iter()
+                .filter_map(|e| e.stats.get(f).map(|s| &s.1))
+                .collect();
             for (k, (stat, _)) in first.values().into_iter().enumerate() {
-                let values: Vec<&[f64]> = per_episode.iter().map(|s| s.values().get(k).map_or(&[][..], |v| v.1)).collect();
+                let values: Vec<&[f64]> = per_episode
+                    .iter()
+                    .map(|s| s.values().get(k).map_or(&[][..], |v| v.1))
+                    .collect();
                 let array: ArrayRef = if *image {
                     // (C, 1, 1) per episode.
-                    let mut b = ListBuilder::new(ListBuilder::new(ListBuilder::new(Float64Builder::new())));
+                    let mut b =
+                        ListBuilder::new(ListBuilder::new(ListBuilder::new(Float64Builder::new())));
                     for v in &values {
                         for x in v.iter() {
                             let ch = b.values();
@@ -424,7 +506,10 @@ impl DatasetWriter {
             cols.push((format!("stats/{name}/count"), Arc::new(counts)));
         }
         let batch = RecordBatch::try_from_iter(cols).map_err(ExportError::from)?;
-        write_parquet(&self.root.join("meta/episodes/chunk-000/file-000.parquet"), &batch)
+        write_parquet(
+            &self.root.join("meta/episodes/chunk-000/file-000.parquet"),
+            &batch,
+        )
     }
 
     fn write_tasks(&self) -> Result<()> {
@@ -451,7 +536,9 @@ impl DatasetWriter {
         let batch = RecordBatch::try_new(
             Arc::new(schema),
             vec![
-                Arc::new(Int64Array::from((0..self.tasks.len() as i64).collect::<Vec<_>>())),
+                Arc::new(Int64Array::from(
+                    (0..self.tasks.len() as i64).collect::<Vec<_>>(),
+                )),
                 Arc::new(StringArray::from(self.tasks.clone())),
             ],
         )
@@ -464,7 +551,10 @@ impl DatasetWriter {
         let (w, h) = self.video_size.unwrap_or((0, 0));
         let mut features = serde_json::Map::new();
         for key in ["observation.state", "action"] {
-            features.insert(key.into(), json!({"dtype": "float32", "shape": [dim], "names": self.names}));
+            features.insert(
+                key.into(),
+                json!({"dtype": "float32", "shape": [dim], "names": self.names}),
+            );
         }
         features.insert(
             VIDEO_KEY.into(),
@@ -490,7 +580,10 @@ impl DatasetWriter {
             }),
         );
         for (name, dtype) in DEFAULT_FEATURES {
-            features.insert(name.into(), json!({"dtype": dtype, "shape": [1], "names": null}));
+            features.insert(
+                name.into(),
+                json!({"dtype": dtype, "shape": [1], "names": null}),
+            );
         }
         let e = self.episodes.len();
         let info = json!({
@@ -513,7 +606,10 @@ impl DatasetWriter {
 
     fn write_stats(&self) -> Result<()> {
         let mut m = serde_json::Map::new();
-        m.insert("observation.state".into(), self.state.compute().to_json(false));
+        m.insert(
+            "observation.state".into(),
+            self.state.compute().to_json(false),
+        );
         m.insert("action".into(), self.action.compute().to_json(false));
         m.insert(VIDEO_KEY.into(), self.image.compute().to_json(true));
         for ((name, _), s) in DEFAULT_FEATURES.iter().zip(&self.scalars) {

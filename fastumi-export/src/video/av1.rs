@@ -2,8 +2,9 @@
 //! export encodes several episodes at once).
 
 use rav1e::prelude::{
-    ChromaSampling, ColorDescription, ColorPrimaries, Config, Context, EncoderConfig, EncoderStatus,
-    FrameType, MatrixCoefficients, PixelRange, Rational, SpeedSettings, TransferCharacteristics,
+    ChromaSampling, ColorDescription, ColorPrimaries, Config, Context, EncoderConfig,
+    EncoderStatus, FrameType, MatrixCoefficients, PixelRange, Rational, SpeedSettings,
+    TransferCharacteristics,
 };
 
 use super::{EncodedVideo, Sample};
@@ -100,7 +101,9 @@ impl Av1Encoder {
     pub fn push(&mut self, yuv: &Yuv420) -> Result<(), ExportError> {
         let (w, h) = (self.width, self.height);
         if yuv.y.len() != w * h || yuv.u.len() != w * h / 4 || yuv.v.len() != w * h / 4 {
-            return Err(ExportError::Encoder(format!("a picture that is not {w}x{h} 4:2:0")));
+            return Err(ExportError::Encoder(format!(
+                "a picture that is not {w}x{h} 4:2:0"
+            )));
         }
         let mut frame = self.ctx.new_frame();
         let [py, pu, pv] = &mut frame.planes;
@@ -158,8 +161,12 @@ fn plane_squared_error(a: &rav1e::prelude::Plane<u8>, b: &rav1e::prelude::Plane<
     let (da, db) = (a.data_origin(), b.data_origin());
     let mut se = 0.0;
     for y in 0..h {
-        let ra = da.get(y * a.cfg.stride..y * a.cfg.stride + w).unwrap_or(&[]);
-        let rb = db.get(y * b.cfg.stride..y * b.cfg.stride + w).unwrap_or(&[]);
+        let ra = da
+            .get(y * a.cfg.stride..y * a.cfg.stride + w)
+            .unwrap_or(&[]);
+        let rb = db
+            .get(y * b.cfg.stride..y * b.cfg.stride + w)
+            .unwrap_or(&[]);
         se += ra
             .iter()
             .zip(rb)

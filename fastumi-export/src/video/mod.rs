@@ -48,7 +48,11 @@ impl EncodedVideo {
             return f64::NAN;
         }
         let mse = self.squared_error / self.compared as f64;
-        if mse == 0.0 { f64::INFINITY } else { 10.0 * (255.0f64 * 255.0 / mse).log10() }
+        if mse == 0.0 {
+            f64::INFINITY
+        } else {
+            10.0 * (255.0f64 * 255.0 / mse).log10()
+        }
     }
 
     /// Total bytes of the samples.

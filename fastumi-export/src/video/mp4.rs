@@ -83,7 +83,9 @@ impl Mp4Writer {
     pub fn accepts(&self, video: &EncodedVideo) -> bool {
         match &self.config {
             None => true,
-            Some(c) => *c == video.config && (self.width, self.height) == (video.width, video.height),
+            Some(c) => {
+                *c == video.config && (self.width, self.height) == (video.width, video.height)
+            }
         }
     }
 
@@ -96,7 +98,9 @@ impl Mp4Writer {
             ));
         }
         if video.samples.first().is_some_and(|s| !s.keyframe) {
-            return Err(ExportError::Encoder("an episode's first frame is not a keyframe".into()));
+            return Err(ExportError::Encoder(
+                "an episode's first frame is not a keyframe".into(),
+            ));
         }
         if self.config.is_none() {
             self.config = Some(video.config.clone());
@@ -127,7 +131,12 @@ impl Mp4Writer {
         let n = self.sizes.len() as u32;
         let duration_ms = (n as u64 * 1000).div_ceil(self.fps.max(1) as u64);
         let (stco, co64) = if self.offset > u32::MAX as u64 {
-            (None, Some(Co64 { entries: self.offsets.clone() }))
+            (
+                None,
+                Some(Co64 {
+                    entries: self.offsets.clone(),
+                }),
+            )
         } else {
             let entries = self.offsets.iter().map(|&o| o as u32).collect();
             (Some(Stco { entries }), None)
@@ -169,7 +178,9 @@ impl Mp4Writer {
                         smhd: None,
                         dinf: Dinf {
                             dref: Dref {
-                                urls: vec![Url { location: String::new() }],
+                                urls: vec![Url {
+                                    location: String::new(),
+                                }],
                             },
                         },
                         stbl: Stbl {
@@ -189,10 +200,15 @@ impl Mp4Writer {
                                 })],
                             },
                             stts: Stts {
-                                entries: vec![SttsEntry { sample_count: n, sample_delta: 1 }],
+                                entries: vec![SttsEntry {
+                                    sample_count: n,
+                                    sample_delta: 1,
+                                }],
                             },
                             ctts: None,
-                            stss: Some(Stss { entries: self.keyframes.clone() }),
+                            stss: Some(Stss {
+                                entries: self.keyframes.clone(),
+                            }),
                             // One chunk per sample: episodes of any length need no bookkeeping.
                             stsc: Stsc {
                                 entries: vec![StscEntry {
@@ -201,7 +217,11 @@ impl Mp4Writer {
                                     sample_description_index: 1,
                                 }],
                             },
-                            stsz: Stsz { samples: StszSamples::Different { sizes: self.sizes.clone() } },
+                            stsz: Stsz {
+                                samples: StszSamples::Different {
+                                    sizes: self.sizes.clone(),
+                                },
+                            },
                             stco,
                             co64,
                             saiz: None,
@@ -222,8 +242,13 @@ impl Mp4Writer {
         self.out
             .seek(SeekFrom::Start(self.mdat_start + 8))
             .map_err(|e| io(&path, e))?;
-        self.out.write_all(&mdat_size.to_be_bytes()).map_err(|e| io(&path, e))?;
-        let file = self.out.into_inner().map_err(|e| io(&path, e.into_error()))?;
+        self.out
+            .write_all(&mdat_size.to_be_bytes())
+            .map_err(|e| io(&path, e))?;
+        let file = self
+            .out
+            .into_inner()
+            .map_err(|e| io(&path, e.into_error()))?;
         file.sync_all().map_err(|e| io(&path, e))
     }
 }

@@ -26,9 +26,12 @@ pub const RATE_HZ: f64 = 20.0;
 /// An episode recorded from the simulated scenario and camera (`n` steps at 20 Hz from
 /// `t0`), with a gripper track unless `width` is false.
 pub fn sim_episode(path: &Path, n: usize, t0: f64, width: bool) -> Episode {
+    // Rendered at 4x and box-filtered down, as a lens and sensor would: the simulator's
+    // aliased hard edges are not what a camera records (4:2:0 chroma alone loses 10 dB on them).
+    const S: u32 = 4;
     let config = SimCameraConfig {
-        width: W,
-        height: H,
+        width: W * S,
+        height: H * S,
         ..SimCameraConfig::default()
     };
     let scenario = Arc::new(Scenario::new(ScenarioConfig::default()));
@@ -36,7 +39,23 @@ pub fn sim_episode(path: &Path, n: usize, t0: f64, width: bool) -> Episode {
     let mut images = ImageStack::new(W, H, ChannelOrder::Bgr);
     let times: Vec<f64> = (0..n).map(|i| t0 + i as f64 / RATE_HZ).collect();
     for &t in &times {
-        images.push(&cam.render(t)).unwrap();
+        let big = cam.render(t);
+        let (bw, s) = ((W * S) as usize, S as usize);
+        let mut small = vec![0u8; (W * H * 3) as usize];
+        for y in 0..H as usize {
+            for x in 0..W as usize {
+                for c in 0..3 {
+                    let mut sum = 0u32;
+                    for dy in 0..s {
+                        for dx in 0..s {
+                            sum += big[((y * s + dy) * bw + x * s + dx) * 3 + c] as u32;
+                        }
+                    }
+                    small[(y * W as usize + x) * 3 + c] = (sum / (s * s) as u32) as u8;
+                }
+            }
+        }
+        images.push(&small).unwrap();
     }
     let poses: Vec<_> = times.iter().map(|&t| scenario.pose_at(t)).collect();
     let rel: Vec<f64> = times.iter().map(|t| t - t0).collect();
@@ -48,7 +67,16 @@ pub fn sim_episode(path: &Path, n: usize, t0: f64, width: bool) -> Episode {
         )
         .unwrap();
     }
-    write_episode(path, &ep, &WriteOptions { compression: Some(1), fsync: false, ..Default::default() }).unwrap();
+    write_episode(
+        path,
+        &ep,
+        &WriteOptions {
+            compression: Some(1),
+            fsync: false,
+            ..Default::default()
+        },
+    )
+    .unwrap();
     ep
 }
 
@@ -63,14 +91,24 @@ pub fn malformed_episode(path: &Path, frames: Option<usize>, steps: usize) {
         let mut imgs = obs.create_group("images");
         let (w, h) = (W as u64, H as u64);
         imgs.create_dataset("front")
-            .with_raw_data(h5::make_u8_type(), vec![100u8; f * (w * h * 3) as usize], f as u64 * h * w * 3)
+            .with_raw_data(
+                h5::make_u8_type(),
+                vec![100u8; f * (w * h * 3) as usize],
+                f as u64 * h * w * 3,
+            )
             .with_shape(&[f as u64, h, w, 3]);
         obs.add_group(imgs.finish());
     }
-    let qpos: Vec<f64> = (0..steps).flat_map(|i| [0.01 * i as f64, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]).collect();
-    obs.create_dataset("qpos").with_f64_data(&qpos).with_shape(&[steps as u64, 7]);
+    let qpos: Vec<f64> = (0..steps)
+        .flat_map(|i| [0.01 * i as f64, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0])
+        .collect();
+    obs.create_dataset("qpos")
+        .with_f64_data(&qpos)
+        .with_shape(&[steps as u64, 7]);
     b.add_group(obs.finish());
-    b.create_dataset("action").with_f64_data(&qpos).with_shape(&[steps as u64, 7]);
+    b.create_dataset("action")
+        .with_f64_data(&qpos)
+        .with_shape(&[steps as u64, 7]);
     let mut out = Vec::new();
     b.finish_to(&mut out).unwrap();
     std::fs::write(path, out).unwrap();
