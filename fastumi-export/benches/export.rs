@@ -190,6 +190,9 @@ fn child(case: &str, dir: &Path, files: &[PathBuf], jobs: usize) -> Result<Strin
     ))
 }
 
+/// A case: name, seconds per run, peak MB per run, frames, video PSNR (dB), video bytes.
+type CaseRuns = (&'static str, Vec<f64>, Vec<f64>, usize, f64, u64);
+
 fn main() {
     let jobs = env_usize("FASTUMI_BENCH_JOBS", 2);
     if let (Ok(case), Ok(dir)) = (
@@ -248,7 +251,7 @@ fn main() {
         "lerobot-224-q120",
         "mcap",
     ];
-    let mut results: Vec<(&str, Vec<f64>, Vec<f64>, usize, f64, u64)> = cases
+    let mut results: Vec<CaseRuns> = cases
         .iter()
         .map(|c| (*c, Vec::new(), Vec::new(), 0, f64::NAN, 0))
         .collect();

@@ -178,7 +178,7 @@ fn bad_episodes_are_named_and_the_others_still_exported() {
 
     // Nothing exportable: an error, and no dataset (nor a partial one) left behind.
     let none = dir.join("none");
-    let e = export_lerobot(&[no_width.clone()], &none, &opts, &|_| {}).unwrap_err();
+    let e = export_lerobot(std::slice::from_ref(&no_width), &none, &opts, &|_| {}).unwrap_err();
     assert!(e.to_string().contains("no gripper width track"), "{e}");
     assert!(!none.exists());
     assert!(std::fs::read_dir(&dir).unwrap().all(|e| {

@@ -67,7 +67,7 @@ pub fn first_rate(paths: &[PathBuf]) -> Result<u32> {
         };
         if let Some(r) = episode_rate_hz(&ep) {
             let fps = r.round();
-            if fps >= 1.0 && fps <= 1000.0 {
+            if (1.0..=1000.0).contains(&fps) {
                 return Ok(fps as u32);
             }
         }
