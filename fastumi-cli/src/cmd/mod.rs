@@ -18,6 +18,8 @@ pub mod demo_pipeline;
 pub mod demo_policy;
 pub mod devices;
 pub mod export;
+pub mod export_lerobot;
+pub mod export_mcap;
 pub mod fk;
 pub mod gopro;
 pub mod ik;
