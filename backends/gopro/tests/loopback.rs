@@ -3,10 +3,10 @@
 
 #![allow(clippy::unwrap_used)]
 
-use fastumi_gopro::sim::{GoProFault, GoProSimConfig, GoProSimulator};
-use fastumi_gopro::{GoPro, GoProControlConfig, prepare_blocking};
 use fastumi_core::testing::{EVENTUALLY, eventually};
 use fastumi_core::{ErrorKind, MonotonicClock};
+use fastumi_gopro::sim::{GoProFault, GoProSimConfig, GoProSimulator};
+use fastumi_gopro::{GoPro, GoProControlConfig, prepare_blocking};
 
 async fn sim() -> GoProSimulator {
     GoProSimulator::start(GoProSimConfig {
