@@ -73,6 +73,9 @@ fn every_code_block_of_the_walk_through_is_the_template_s_code() {
         rest = &block[end..];
     }
     let missing: Vec<_> = marked_regions().difference(&shown).cloned().collect();
-    assert!(missing.is_empty(), "regions the page does not show: {missing:?}");
+    assert!(
+        missing.is_empty(),
+        "regions the page does not show: {missing:?}"
+    );
     assert!(shown.len() >= 7, "only {} regions shown", shown.len());
 }
