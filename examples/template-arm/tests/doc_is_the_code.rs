@@ -3,6 +3,8 @@
 //! `// doc:begin REGION` and `// doc:end REGION` in FILE, and every region of the crate is
 //! shown. Fails, naming the region, when either side changes alone.
 
+#![allow(clippy::unwrap_used)]
+
 use std::collections::BTreeSet;
 use std::path::Path;
 
