@@ -1,4 +1,6 @@
-//! What every `fastumi sim <name>` shares: where to listen and how long to serve.
+//! What every `fastumi sim <name>` shares: where to listen and how long to serve. It lives
+//! apart from `sim` (which dispatches to the simulators) so that `sim_<name>` needs nothing
+//! from `sim`: no module cycle.
 
 use std::time::Duration;
 

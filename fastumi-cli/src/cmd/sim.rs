@@ -28,7 +28,3 @@ pub fn run(args: Args) -> CmdResult {
         Target::Ur(a) => super::sim_ur::run(a),
     }
 }
-
-// The options every simulator flattens live in `serve`, so that the simulators' modules
-// need nothing from this one (which needs them): no cycle between `sim` and `sim_<name>`.
-pub use super::serve::ServeArgs;
