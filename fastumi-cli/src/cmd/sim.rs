@@ -35,7 +35,3 @@ pub fn run(args: Args) -> CmdResult {
         Target::Gopro(a) => super::sim_gopro::run(a),
     }
 }
-
-// The options every simulator flattens live in `serve`, so that the simulators' modules
-// need nothing from this one (which needs them): no cycle between `sim` and `sim_<name>`.
-pub use super::serve::ServeArgs;
