@@ -5,11 +5,11 @@
 
 use std::time::Duration;
 
+use fastumi_core::testing::Patience;
+use fastumi_core::{Arm, ErrorKind};
 use fastumi_franka::fake::FakeFci;
 use fastumi_franka::{FrankaArm, FrankaConfig, Realtime};
 use fastumi_sdk::kinematics::robots::franka_fr3;
-use fastumi_core::testing::Patience;
-use fastumi_core::{Arm, ErrorKind};
 
 const Q: [f64; 7] = [0.0, -0.3, 0.0, -2.0, 0.0, 1.8, 0.8];
 

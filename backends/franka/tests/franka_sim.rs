@@ -10,14 +10,14 @@
 
 use std::time::Duration;
 
+use fastumi_core::testing::Patience;
+use fastumi_core::{Arm, ArmModel, Clock, ErrorKind, GripperProfile, MonotonicClock, Pose};
 use fastumi_franka::sim::{FrankaSim, FrankaSimOptions, python_or_skip};
 use fastumi_franka::{FrankaArm, FrankaConfig};
 use fastumi_sdk::execution::{ExecutionConfig, Executor, LoopKinematics, ReplayPolicy, Target};
 use fastumi_sdk::kinematics::Kinematics;
 use fastumi_sdk::kinematics::robots::franka_fr3;
 use fastumi_sdk::sim::{SimCamera, SimGripper};
-use fastumi_core::testing::Patience;
-use fastumi_core::{Arm, ArmModel, Clock, ErrorKind, GripperProfile, MonotonicClock, Pose};
 use nalgebra::{Translation3, UnitQuaternion};
 
 static ONE_AT_A_TIME: tokio::sync::Mutex<()> = tokio::sync::Mutex::const_new(());

@@ -5,12 +5,12 @@ mod common;
 
 use std::time::Duration;
 
+use fastumi_core::{Confidence, ErrorKind, MonotonicClock, PoseTracker, SimClock};
 use fastumi_realsense::decode::decode;
 use fastumi_realsense::ffi::{PoseFrame, count_bag_frames};
 use fastumi_realsense::fixtures::{SyntheticPose, demo_stream, write_bag};
 use fastumi_realsense::{T265Config, T265Tracker, keys};
 use fastumi_sdk::sim::ScenarioConfig;
-use fastumi_core::{Confidence, ErrorKind, MonotonicClock, PoseTracker, SimClock};
 
 fn extra(s: &fastumi_core::PoseSample, name: &str) -> f64 {
     s.extra

@@ -7,10 +7,10 @@
 use std::sync::Arc;
 use std::time::Duration;
 
-use fastumi_franka::sim::{FrankaSim, FrankaSimOptions, python_or_skip};
-use fastumi_franka_hand::{FrankaHand, FrankaHandConfig};
 use fastumi_core::testing::Patience;
 use fastumi_core::{ErrorKind, Gripper, GripperCommand, MonotonicClock};
+use fastumi_franka::sim::{FrankaSim, FrankaSimOptions, python_or_skip};
+use fastumi_franka_hand::{FrankaHand, FrankaHandConfig};
 
 static ONE_AT_A_TIME: tokio::sync::Mutex<()> = tokio::sync::Mutex::const_new(());
 

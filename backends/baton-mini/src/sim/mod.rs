@@ -15,8 +15,8 @@ use std::net::SocketAddr;
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
-use fastumi_sdk::sim::{Scenario, ScenarioConfig, SimRng};
 use fastumi_core::{Clock, Error, Pose, Result, Timestamp};
+use fastumi_sdk::sim::{Scenario, ScenarioConfig, SimRng};
 use nalgebra::{Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion, Vector3};
 use serde::Serialize;
 use tokio::io::{AsyncReadExt, AsyncWriteExt};
