@@ -159,7 +159,10 @@ fn observation(with_frame: bool) -> Observation {
         ),
         tcp: Stamped::new(
             t,
-            fastumi_sdk::geometry::pose_from_xyz_rpy([0.4, 0.0, 0.3], [3.14, 0.0, 0.0]),
+            fastumi_sdk::geometry::pose_from_xyz_rpy(
+                [0.4, 0.0, 0.3],
+                [std::f64::consts::PI, 0.0, 0.0],
+            ),
         ),
         gripper_width_m: Some(Stamped::new(t, 0.04)),
         frame,

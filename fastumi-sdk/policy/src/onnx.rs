@@ -137,8 +137,10 @@ impl OnnxModel {
                 ));
             };
             let fact = model.input_fact(ix).map_err(|e| model_err(path, e))?;
-            if let Some(model_dt) = fact.datum_type.concretize() {
-                if model_dt != *dt {
+            if let Some(model_dt) = fact.datum_type.concretize()
+                && model_dt != *dt
+            {
+                {
                     return Err(mismatch(
                         path,
                         format!("input {name:?} is {model_dt:?}, the config feeds {dt:?}"),
@@ -167,8 +169,10 @@ impl OnnxModel {
             };
             if !fact.shape.is_open() {
                 for (i, (m, f)) in dims.iter().zip(&fed).enumerate() {
-                    if let Some(m) = m {
-                        if m != f {
+                    if let Some(m) = m
+                        && m != f
+                    {
+                        {
                             return Err(mismatch(
                                 path,
                                 format!(

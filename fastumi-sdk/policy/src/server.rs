@@ -100,10 +100,10 @@ async fn serve(
             let Ok(mut ws) = tokio_tungstenite::accept_hdr_async(tcp, record).await else {
                 continue;
             };
-            if let Some(m) = &metadata {
-                if ws.send(Message::Binary(pack(m).into())).await.is_err() {
-                    continue;
-                }
+            if let Some(m) = &metadata
+                && ws.send(Message::Binary(pack(m).into())).await.is_err()
+            {
+                continue;
             }
             while let Some(Ok(msg)) = ws.next().await {
                 let Message::Binary(bytes) = msg else {

@@ -259,23 +259,23 @@ impl PolicySpec {
         if !(self.rate_hz.is_finite() && self.rate_hz > 0.0 && self.rate_hz <= 1000.0) {
             return bad(format!("rate_hz = {} must be in (0, 1000]", self.rate_hz));
         }
-        if let Some(s) = &self.state {
-            if s.parts.is_empty() {
-                return bad("state.parts is empty (leave [state] out instead)".into());
-            }
+        if let Some(s) = &self.state
+            && s.parts.is_empty()
+        {
+            return bad("state.parts is empty (leave [state] out instead)".into());
         }
-        if let Some(i) = &self.image {
-            if i.size == 0 || i.size > 4096 {
-                return bad(format!("image.size = {} must be in 1..=4096", i.size));
-            }
+        if let Some(i) = &self.image
+            && (i.size == 0 || i.size > 4096)
+        {
+            return bad(format!("image.size = {} must be in 1..=4096", i.size));
         }
         if self.action.max_steps == Some(0) {
             return bad("action.max_steps = 0 leaves no action".into());
         }
-        if let Some(w) = self.gripper_max_width_m {
-            if !(w.is_finite() && w > 0.0) {
-                return bad(format!("gripper_max_width_m = {w} must be > 0"));
-            }
+        if let Some(w) = self.gripper_max_width_m
+            && !(w.is_finite() && w > 0.0)
+        {
+            return bad(format!("gripper_max_width_m = {w} must be > 0"));
         }
         Ok(())
     }
