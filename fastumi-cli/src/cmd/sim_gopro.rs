@@ -6,7 +6,7 @@ use std::time::Duration;
 use fastumi_gopro::sim::{GoProFault, GoProSimConfig, GoProSimulator};
 use serde::Serialize;
 
-use super::sim::ServeArgs;
+use super::serve::ServeArgs;
 use crate::output::CmdResult;
 
 /// Arguments of `fastumi sim gopro`.

@@ -8,7 +8,7 @@ use fastumi_sdk::MonotonicClock;
 use fastumi_sdk::sim::ScenarioConfig;
 use serde::Serialize;
 
-use super::sim::ServeArgs;
+use super::serve::ServeArgs;
 use crate::output::CmdResult;
 
 /// Arguments of `fastumi sim mini`.
