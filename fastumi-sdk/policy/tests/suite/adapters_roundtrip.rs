@@ -268,7 +268,7 @@ fn a_converted_episode_fed_back_through_the_adapters_reproduces_its_own_states_a
         let want = c.whole.qpos.row(i).unwrap();
         for (j, (got, w)) in state.iter().zip(want).enumerate() {
             // The quaternion may come back with the other sign (the same rotation).
-            let ok = (got - w).abs() < 1e-6 || (j >= 3 && j < 7 && (got + w).abs() < 1e-6);
+            let ok = (got - w).abs() < 1e-6 || ((3..7).contains(&j) && (got + w).abs() < 1e-6);
             assert!(ok, "rel-tcp state row {i} column {j}: {got} vs {w}");
         }
     }
