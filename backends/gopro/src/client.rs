@@ -47,6 +47,71 @@ fn flag(v: &serde_json::Value) -> Option<bool> {
     v.as_i64().map(|i| i != 0).or_else(|| v.as_bool())
 }
 
+impl CameraState {
+    /// Reads the reply of `/gopro/camera/state`; the error says what is missing.
+    pub fn from_json(v: &serde_json::Value) -> std::result::Result<CameraState, String> {
+        let status = v.get("status").ok_or("no \"status\" object")?;
+        let busy = status.get(STATUS_BUSY).and_then(flag);
+        let encoding = status.get(STATUS_ENCODING).and_then(flag);
+        let (Some(busy), Some(encoding)) = (busy, encoding) else {
+            return Err(format!(
+                "status 8 (busy) or 10 (encoding) missing in {status}"
+            ));
+        };
+        let mut s = Vec::new();
+        if let Some(obj) = v.get("settings").and_then(|s| s.as_object()) {
+            for id in [
+                settings::VIDEO_RESOLUTION,
+                settings::FRAMES_PER_SECOND,
+                settings::VIDEO_LENS,
+                settings::HYPERSMOOTH,
+            ] {
+                if let Some(opt) = obj
+                    .get(&id.to_string())
+                    .and_then(|o| o.as_u64())
+                    .and_then(|o| u32::try_from(o).ok())
+                {
+                    s.push((id, opt, settings::option_name(id, opt)));
+                }
+            }
+        }
+        Ok(CameraState {
+            busy,
+            encoding,
+            usb_controlled: status.get(settings::STATUS_USB_CONTROLLED).and_then(flag),
+            settings: s,
+        })
+    }
+}
+
+/// The options a 403 reply to a setting change lists as supported, named (empty when the
+/// body is not JSON or lists none).
+pub fn supported_options(setting: u32, body: &[u8]) -> Vec<String> {
+    let v: serde_json::Value = serde_json::from_slice(body).unwrap_or_default();
+    v.get("supported_options")
+        .and_then(|s| s.as_array())
+        .map(|a| {
+            a.iter()
+                .filter_map(|o| {
+                    let id = o
+                        .get("id")
+                        .and_then(|i| i.as_u64())
+                        .or_else(|| o.as_u64())?;
+                    let id = u32::try_from(id).ok()?;
+                    Some(
+                        o.get("display_name")
+                            .and_then(|n| n.as_str())
+                            .map(|n| format!("{n} (#{id})"))
+                            .unwrap_or_else(|| {
+                                format!("{} (#{id})", settings::option_name(setting, id))
+                            }),
+                    )
+                })
+                .collect()
+        })
+        .unwrap_or_default()
+}
+
 impl<K: Clock + Clone + 'static> GoPro<K> {
     /// A client for the camera `config` names.
     pub fn new(config: GoProControlConfig, clock: K) -> Result<Self> {
@@ -156,44 +221,13 @@ impl<K: Clock + Clone + 'static> GoPro<K> {
     pub async fn state(&self) -> Result<CameraState> {
         let path = "/gopro/camera/state";
         let v = self.get_json(path).await?;
-        let malformed = |detail: String| GoProError::Malformed {
-            addr: self.addr.clone(),
-            path: path.into(),
-            detail,
-        };
-        let status = v
-            .get("status")
-            .ok_or_else(|| malformed("no \"status\" object".into()))?;
-        let busy = status.get(STATUS_BUSY).and_then(flag);
-        let encoding = status.get(STATUS_ENCODING).and_then(flag);
-        let (Some(busy), Some(encoding)) = (busy, encoding) else {
-            return Err(malformed(format!(
-                "status 8 (busy) or 10 (encoding) missing in {status}"
-            ))
-            .into());
-        };
-        let mut s = Vec::new();
-        if let Some(obj) = v.get("settings").and_then(|s| s.as_object()) {
-            for id in [
-                settings::VIDEO_RESOLUTION,
-                settings::FRAMES_PER_SECOND,
-                settings::VIDEO_LENS,
-                settings::HYPERSMOOTH,
-            ] {
-                if let Some(opt) = obj
-                    .get(&id.to_string())
-                    .and_then(|o| o.as_u64())
-                    .and_then(|o| u32::try_from(o).ok())
-                {
-                    s.push((id, opt, settings::option_name(id, opt)));
-                }
+        CameraState::from_json(&v).map_err(|detail| {
+            GoProError::Malformed {
+                addr: self.addr.clone(),
+                path: path.into(),
+                detail,
             }
-        }
-        Ok(CameraState {
-            busy,
-            encoding,
-            usb_controlled: status.get(settings::STATUS_USB_CONTROLLED).and_then(flag),
-            settings: s,
+            .into()
         })
     }
 
@@ -233,33 +267,7 @@ impl<K: Clock + Clone + 'static> GoPro<K> {
         match r.status {
             200 => Ok(()),
             403 => {
-                let v: serde_json::Value = serde_json::from_slice(&r.body).unwrap_or_default();
-                let supported = v
-                    .get("supported_options")
-                    .and_then(|s| s.as_array())
-                    .map(|a| {
-                        a.iter()
-                            .filter_map(|o| {
-                                let id = o
-                                    .get("id")
-                                    .and_then(|i| i.as_u64())
-                                    .or_else(|| o.as_u64())?;
-                                let id = u32::try_from(id).ok()?;
-                                Some(
-                                    o.get("display_name")
-                                        .and_then(|n| n.as_str())
-                                        .map(|n| format!("{n} (#{id})"))
-                                        .unwrap_or_else(|| {
-                                            format!(
-                                                "{} (#{id})",
-                                                settings::option_name(setting, id)
-                                            )
-                                        }),
-                                )
-                            })
-                            .collect()
-                    })
-                    .unwrap_or_default();
+                let supported = supported_options(setting, &r.body);
                 Err(GoProError::Unsupported {
                     addr: self.addr.clone(),
                     setting,

@@ -8,6 +8,8 @@ pub mod http;
 pub mod settings;
 pub mod sim;
 
-pub use client::{CameraState, GoPro, KeepAlive, WebcamStatus, prepare_blocking};
+pub use client::{
+    CameraState, GoPro, KeepAlive, WebcamStatus, prepare_blocking, supported_options,
+};
 pub use config::{GoProControlConfig, usb_address};
 pub use error::{BACKEND, GoProError};
