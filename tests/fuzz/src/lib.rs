@@ -1,6 +1,7 @@
 #![doc = include_str!("../README.md")]
 #![warn(missing_docs)]
 
+pub mod backends;
 pub mod targets;
 
 use std::panic::{AssertUnwindSafe, catch_unwind};

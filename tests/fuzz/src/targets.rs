@@ -9,6 +9,7 @@ use fastumi_sdk::episode::{
 use fastumi_sdk::geometry::pose_from_xyz_rpy;
 
 use crate::Target;
+use crate::backends::*;
 
 /// Every target.
 pub const TARGETS: &[Target] = &[
@@ -52,6 +53,56 @@ pub const TARGETS: &[Target] = &[
         run: urcap,
         seeds: urcap_seeds,
     },
+    Target {
+        name: "mini_odom",
+        run: mini_odom,
+        seeds: mini_odom_seeds,
+    },
+    Target {
+        name: "mini_stream",
+        run: mini_stream,
+        seeds: mini_stream_seeds,
+    },
+    Target {
+        name: "mini_heartbeat",
+        run: mini_heartbeat,
+        seeds: mini_heartbeat_seeds,
+    },
+    Target {
+        name: "mini_http",
+        run: mini_http,
+        seeds: mini_http_seeds,
+    },
+    Target {
+        name: "gopro_http",
+        run: gopro_http,
+        seeds: gopro_http_seeds,
+    },
+    Target {
+        name: "v4l2_stream",
+        run: v4l2_stream,
+        seeds: v4l2_stream_seeds,
+    },
+    Target {
+        name: "v4l2_mjpeg",
+        run: v4l2_mjpeg,
+        seeds: v4l2_mjpeg_seeds,
+    },
+    Target {
+        name: "v4l2_yuyv",
+        run: v4l2_yuyv,
+        seeds: v4l2_yuyv_seeds,
+    },
+    Target {
+        name: "realsense_pose",
+        run: realsense_pose,
+        seeds: realsense_pose_seeds,
+    },
+    Target {
+        name: "openpi_reply",
+        run: openpi_reply,
+        seeds: openpi_reply_seeds,
+    },
 ];
 
 /// The target called `name`.
@@ -65,7 +116,7 @@ fn text(data: &[u8]) -> String {
 
 // --- HDF5 episode files -------------------------------------------------------------
 
-fn scratch_file() -> PathBuf {
+pub(crate) fn scratch_file() -> PathBuf {
     // One file per thread, in memory where the system has a tmpfs for it.
     let base = if std::path::Path::new("/dev/shm").is_dir() {
         PathBuf::from("/dev/shm")
