@@ -122,7 +122,7 @@ pub const TOKIO_TIMER_STEP: Duration = Duration::from_millis(1);
 /// it fires within microseconds of its deadline on an unloaded host, where a plain
 /// `timeout_at` is up to 1 ms late (half a period of a 500 Hz stream).
 pub async fn before_deadline<F: std::future::Future>(due: Instant, fut: F) -> Option<F::Output> {
-    tokio::pin!(fut);
+    let mut fut = std::pin::pin!(fut);
     if let Some(early) = due.checked_sub(TOKIO_TIMER_STEP) {
         if early > Instant::now() {
             if let Ok(v) = tokio::time::timeout_at(early.into(), &mut fut).await {
@@ -131,11 +131,13 @@ pub async fn before_deadline<F: std::future::Future>(due: Instant, fut: F) -> Op
         }
     }
     loop {
-        tokio::select! {
-            biased;
-            v = &mut fut => return Some(v),
-            _ = tokio::task::yield_now() => {}
+        // One poll of `fut` (its waker registered), then a yield to the scheduler: what a
+        // biased `select!` against `yield_now` does, without tokio's macros in the core.
+        let polled = std::future::poll_fn(|cx| std::task::Poll::Ready(fut.as_mut().poll(cx))).await;
+        if let std::task::Poll::Ready(v) = polled {
+            return Some(v);
         }
+        tokio::task::yield_now().await;
         if Instant::now() >= due {
             return None;
         }
