@@ -43,30 +43,76 @@ fn coeffs(m: YuvMatrix) -> Coeffs {
     }
 }
 
-#[inline(always)]
-fn to_u8(v: i32) -> u8 {
-    (v >> 16).clamp(0, 255) as u8
+/// Per-byte products of one matrix (16 fractional bits, rounding included), and a clamp
+/// table: with them a pixel costs lookups and additions. The clamp is a table rather than
+/// `clamp(0, 255)` because the compiler turns the latter into branches, which mispredict on
+/// camera noise: about 5x slower per frame on this machine's benchmark (docs/camera.md).
+struct Tables {
+    y: [i32; 256],
+    b_u: [i32; 256],
+    g_u: [i32; 256],
+    g_v: [i32; 256],
+    r_v: [i32; 256],
+    /// `clip[CLIP_ZERO + v] = v.clamp(0, 255)`.
+    clip: [u8; CLIP_LEN],
+}
+
+/// Index of 0 in the clamp table. Sums of a luma and a chroma term lie in about
+/// [-290, 550] for every supported matrix; the table covers [-768, 1279], and indices are
+/// masked into it, so no input byte can reach outside.
+const CLIP_ZERO: i32 = 768;
+const CLIP_LEN: usize = 2048;
+
+impl Tables {
+    fn new(m: YuvMatrix) -> Self {
+        let c = coeffs(m);
+        let half = 1 << 15;
+        let mut t = Tables {
+            y: [0; 256],
+            b_u: [0; 256],
+            g_u: [0; 256],
+            g_v: [0; 256],
+            r_v: [0; 256],
+            clip: [0; CLIP_LEN],
+        };
+        for i in 0..256 {
+            let x = i as i32;
+            let d = x - 128;
+            t.y[i] = (x - c.y_offset) * c.y;
+            t.b_u[i] = c.b_u * d + half;
+            t.g_u[i] = half - c.g_u * d;
+            t.g_v[i] = -c.g_v * d;
+            t.r_v[i] = c.r_v * d + half;
+        }
+        for (i, v) in t.clip.iter_mut().enumerate() {
+            *v = (i as i32 - CLIP_ZERO).clamp(0, 255) as u8;
+        }
+        t
+    }
+
+    #[inline(always)]
+    fn to_u8(&self, v: i32) -> u8 {
+        self.clip[((v >> 16) + CLIP_ZERO) as usize & (CLIP_LEN - 1)]
+    }
 }
 
 /// Converts packed YUYV (`Y0 U Y1 V`, 4 bytes per pixel pair) to BGR8 into `out`
 /// (`yuyv.len() / 2 * 3` bytes). Both lengths are checked by the caller.
 pub fn yuyv_to_bgr_into(yuyv: &[u8], out: &mut [u8], matrix: YuvMatrix) {
-    let c = coeffs(matrix);
-    let half = 1 << 15;
+    let t = Tables::new(matrix);
     for (q, o) in yuyv.chunks_exact(4).zip(out.chunks_exact_mut(6)) {
-        let u = q[1] as i32 - 128;
-        let v = q[3] as i32 - 128;
-        let r = c.r_v * v + half;
-        let g = half - c.g_u * u - c.g_v * v;
-        let b = c.b_u * u + half;
-        let y0 = (q[0] as i32 - c.y_offset) * c.y;
-        let y1 = (q[2] as i32 - c.y_offset) * c.y;
-        o[0] = to_u8(y0 + b);
-        o[1] = to_u8(y0 + g);
-        o[2] = to_u8(y0 + r);
-        o[3] = to_u8(y1 + b);
-        o[4] = to_u8(y1 + g);
-        o[5] = to_u8(y1 + r);
+        let (u, v) = (q[1] as usize, q[3] as usize);
+        let b = t.b_u[u];
+        let g = t.g_u[u] + t.g_v[v];
+        let r = t.r_v[v];
+        let y0 = t.y[q[0] as usize];
+        let y1 = t.y[q[2] as usize];
+        o[0] = t.to_u8(y0 + b);
+        o[1] = t.to_u8(y0 + g);
+        o[2] = t.to_u8(y0 + r);
+        o[3] = t.to_u8(y1 + b);
+        o[4] = t.to_u8(y1 + g);
+        o[5] = t.to_u8(y1 + r);
     }
 }
 

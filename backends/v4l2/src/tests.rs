@@ -57,6 +57,46 @@ fn yuyv_round_trips_through_each_matrix() {
 }
 
 #[test]
+fn yuyv_conversion_matches_the_matrix_formula_for_every_chroma_pair() {
+    // Every (U, V) pair with luma from black to white, the extremes included, against the
+    // inverse matrices in floating point: the tables and the clamp table agree to within the
+    // fixed point's rounding.
+    let inverse = |m: YuvMatrix, y: f64, u: f64, v: f64| -> [f64; 3] {
+        let (off, ky, rv, gu, gv, bu, c) = match m {
+            YuvMatrix::Bt601Full => (0.0, 1.0, 1.402, 0.344_136, 0.714_136, 1.772, 1.0),
+            YuvMatrix::Bt709 => (16.0, 255.0 / 219.0, 1.5748, 0.1873, 0.4681, 1.8556, 255.0 / 224.0),
+            _ => (16.0, 255.0 / 219.0, 1.402, 0.344_136, 0.714_136, 1.772, 255.0 / 224.0),
+        };
+        let (y, u, v) = ((y - off) * ky, (u - 128.0) * c, (v - 128.0) * c);
+        [y + bu * u, y - gu * u - gv * v, y + rv * v]
+    };
+    for m in [YuvMatrix::Bt601Full, YuvMatrix::Bt601, YuvMatrix::Bt709] {
+        let mut yuyv = Vec::with_capacity(256 * 256 * 4);
+        let lumas = [0u8, 16, 17, 100, 235, 255];
+        for u in 0..=255u8 {
+            for v in 0..=255u8 {
+                let y = lumas[(u as usize + v as usize) % lumas.len()];
+                yuyv.extend_from_slice(&[y, u, 255 - y, v]);
+            }
+        }
+        let mut bgr = vec![0u8; yuyv.len() / 2 * 3];
+        yuyv_to_bgr_into(&yuyv, &mut bgr, m);
+        let mut worst = 0.0f64;
+        for (q, o) in yuyv.chunks_exact(4).zip(bgr.chunks_exact(6)) {
+            for (k, y) in [q[0], q[2]].into_iter().enumerate() {
+                let want = inverse(m, y as f64, q[1] as f64, q[3] as f64);
+                // BGR order on both sides.
+                for (ch, w) in want.into_iter().enumerate() {
+                    let got = o[3 * k + ch] as f64;
+                    worst = worst.max((got - w.clamp(0.0, 255.0)).abs());
+                }
+            }
+        }
+        assert!(worst <= 1.0, "{m:?}: off by {worst} from the formula");
+    }
+}
+
+#[test]
 fn yuyv_of_the_wrong_size_is_refused() {
     let c = Converter::new(CaptureFormat::Yuyv, 64, 32, YuvMatrix::Bt601);
     let e = c.to_bgr(&vec![0u8; 64 * 32 * 2 - 10]).unwrap_err();

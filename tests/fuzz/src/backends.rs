@@ -137,7 +137,7 @@ pub fn mini_http_seeds() -> Vec<Vec<u8>> {
         json_response(200, r#"{"viobot_version":"1.4.2","hardware_version":"B2"}"#),
         json_response(404, r#"{"error":"no such path"}"#),
         b"HTTP/1.0 200 OK\r\n\r\n{\"ok\":true}".to_vec(),
-        request(Method::Post, "/system/reboot", Some("{}")),
+        request(Method::Put, "/Algorithm/reset/4", Some("{}")),
     ]
 }
 
@@ -427,4 +427,71 @@ pub fn openpi_reply_seeds() -> Vec<Vec<u8>> {
         ),
     ]);
     vec![pack(&reply), pack(&metadata)]
+}
+
+// --- device sections and policy descriptions (TOML from the user) ----------------------
+
+/// Every later backend's settings table, parsed and validated as its rig section would be:
+/// the whole text, and each `[tracker]`/`[camera]`/`[arm]`/`[gripper]` table's `settings`.
+pub fn device_toml(data: &[u8]) {
+    let text = String::from_utf8_lossy(data);
+    let mut tables = vec![text.to_string()];
+    if let Ok(doc) = text.parse::<toml::Table>() {
+        for key in ["tracker", "camera", "arm", "gripper"] {
+            if let Some(s) = doc.get(key).and_then(|t| t.get("settings")) {
+                tables.push(s.to_string());
+            }
+        }
+    }
+    for t in &tables {
+        if let Ok(c) = toml::from_str::<fastumi_v4l2::V4l2Config>(t) {
+            let _ = c.validate();
+        }
+        if let Ok(c) = toml::from_str::<fastumi_gopro::GoProControlConfig>(t) {
+            let _ = (c.validate(), c.addr(), c.wanted());
+        }
+        if let Ok(c) = toml::from_str::<fastumi_realsense::T265Config>(t) {
+            let _ = c.validate();
+        }
+        if let Ok(c) = fastumi_baton_mini::config::MiniConfig::from_toml(t) {
+            let _ = (c.http_addr(), c.odom_addr(), c.rate_hz());
+        }
+        let _ = fastumi_franka::FrankaConfig::from_toml_str(t, "fuzz");
+        let _ = fastumi_franka_hand::FrankaHandConfig::from_toml_str(t, "fuzz");
+    }
+}
+
+/// The example rigs that name these backends.
+pub fn device_seeds() -> Vec<Vec<u8>> {
+    [
+        include_str!("../../../examples/rigs/t265-gopro.toml"),
+        include_str!("../../../examples/rigs/mini-gopro.toml"),
+        include_str!("../../../examples/rigs/gopro-v4l2-camera.toml"),
+        include_str!("../../../examples/rigs/fr3-franka-hand.toml"),
+    ]
+    .iter()
+    .map(|s| s.as_bytes().to_vec())
+    .collect()
+}
+
+/// A policy description (`fastumi run --policy-config`), parsed and validated.
+pub fn policy_toml(data: &[u8]) {
+    let text = String::from_utf8_lossy(data);
+    if let Ok(spec) = fastumi_policy::spec::PolicySpec::from_toml_str(&text, "fuzz") {
+        for dof in [0, 6, 7] {
+            let _ = (spec.state_columns(dof), spec.action_columns(dof));
+        }
+    }
+}
+
+/// The shipped policy descriptions.
+pub fn policy_seeds() -> Vec<Vec<u8>> {
+    [
+        include_str!("../../../fastumi-sdk/policy/configs/act-joint-onnx.toml"),
+        include_str!("../../../fastumi-sdk/policy/configs/openpi-libero-style.toml"),
+        include_str!("../../../fastumi-sdk/policy/configs/umi-relative.toml"),
+    ]
+    .iter()
+    .map(|s| s.as_bytes().to_vec())
+    .collect()
 }

@@ -103,6 +103,16 @@ pub const TARGETS: &[Target] = &[
         run: openpi_reply,
         seeds: openpi_reply_seeds,
     },
+    Target {
+        name: "device_toml",
+        run: device_toml,
+        seeds: device_seeds,
+    },
+    Target {
+        name: "policy_toml",
+        run: policy_toml,
+        seeds: policy_seeds,
+    },
 ];
 
 /// The target called `name`.
