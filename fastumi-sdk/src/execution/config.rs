@@ -70,6 +70,47 @@ impl Default for SafetyConfig {
     }
 }
 
+/// How a chunk that does not start where the loop is enters the motion.
+///
+/// A chunk answers an observation that is already old when it arrives (inference takes
+/// time); its actions for the moment of arrival assume the arm followed the actions before
+/// them, which it could not. Jumping to them would be a step in the target (refused by the
+/// step check beyond `safety.max_tcp_step_m`); instead the loop blends from the target it
+/// was following to the new chunk's, at no more than these speeds, and then follows the
+/// chunk. A gap larger than the `max_gap_*` bounds is not blended: the step check judges it
+/// (such a chunk is more likely wrong than late).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ChunkEntryConfig {
+    /// Largest speed at which the TCP target moves across the gap (m/s).
+    pub speed_m_s: f64,
+    /// Largest rotation speed of the TCP target across the gap, and the largest joint speed
+    /// across the gap of a joint chunk (rad/s).
+    pub speed_rad_s: f64,
+    /// A gap at most this large is followed directly (m); so is a rotation of at most
+    /// `threshold_rad` (or joints that all differ by at most that much).
+    pub threshold_m: f64,
+    /// See `threshold_m` (rad).
+    pub threshold_rad: f64,
+    /// Largest gap that is blended (m).
+    pub max_gap_m: f64,
+    /// Largest rotation, or joint difference, that is blended (rad).
+    pub max_gap_rad: f64,
+}
+
+impl Default for ChunkEntryConfig {
+    fn default() -> Self {
+        ChunkEntryConfig {
+            speed_m_s: 0.1,
+            speed_rad_s: 0.5,
+            threshold_m: 0.005,
+            threshold_rad: 0.03,
+            max_gap_m: 0.15,
+            max_gap_rad: 0.8,
+        }
+    }
+}
+
 /// Settings of the execution loop.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -97,6 +138,8 @@ pub struct ExecutionConfig {
     pub settle_timeout_s: f64,
     /// Keep a per-cycle trace in the report (for replay figures and plots).
     pub record_trace: bool,
+    /// How a late chunk enters the motion.
+    pub chunk_entry: ChunkEntryConfig,
     /// The safety checks.
     pub safety: SafetyConfig,
 }
@@ -114,6 +157,7 @@ impl Default for ExecutionConfig {
             gripper_deadband_m: 0.0005,
             settle_timeout_s: 5.0,
             record_trace: false,
+            chunk_entry: ChunkEntryConfig::default(),
             safety: SafetyConfig::default(),
         }
     }
@@ -139,6 +183,8 @@ impl ExecutionConfig {
                 s.deadline_tolerance_periods,
             ),
             ("safety.policy_stall_timeout_s", s.policy_stall_timeout_s),
+            ("chunk_entry.speed_m_s", self.chunk_entry.speed_m_s),
+            ("chunk_entry.speed_rad_s", self.chunk_entry.speed_rad_s),
         ];
         for (name, v) in positive {
             if !(v.is_finite() && v > 0.0) {
@@ -152,6 +198,10 @@ impl ExecutionConfig {
             ("position_margin_rad", self.position_margin_rad),
             ("limit_tolerance", self.limit_tolerance),
             ("gripper_deadband_m", self.gripper_deadband_m),
+            ("chunk_entry.threshold_m", self.chunk_entry.threshold_m),
+            ("chunk_entry.threshold_rad", self.chunk_entry.threshold_rad),
+            ("chunk_entry.max_gap_m", self.chunk_entry.max_gap_m),
+            ("chunk_entry.max_gap_rad", self.chunk_entry.max_gap_rad),
         ];
         for (name, v) in non_negative {
             if !(v.is_finite() && v >= 0.0) {

@@ -20,7 +20,7 @@ use crate::device::{
     Arm, ArmModel, Camera, CompensationProfile, Frame, Gripper, GripperCommand, Stamped,
 };
 use crate::error::{Error, Result};
-use crate::geometry::Pose;
+use crate::geometry::{Pose, interpolate};
 
 /// Forward and inverse kinematics of an arm to its TCP, as the loop needs them.
 ///
@@ -90,6 +90,9 @@ pub struct ExecutionReport {
     pub chunks: u64,
     /// Actions dropped because their time had passed when they arrived.
     pub actions_skipped: u64,
+    /// Chunks that did not start at the target being followed and were blended in from it
+    /// (`ChunkEntryConfig`): each is a late chunk the loop did not jump to.
+    pub chunk_entries: u64,
     /// Refused targets, by reason.
     pub rejections: BTreeMap<String, u64>,
     /// Gripper commands sent.
@@ -147,6 +150,34 @@ struct Cycle {
     /// branch checks compare a new target with, and the IK seed. A step limit bounds jumps
     /// in the policy's output; the generator's lag behind a moving target is not a jump.
     last_accepted: Option<(Pose, Vec<f64>)>,
+    /// A chunk arrived since the last accepted target: measure its gap at the next one.
+    fresh_chunk: bool,
+    /// The blend from the target followed before a chunk arrived into that chunk.
+    entry: Option<Entry>,
+}
+
+/// Where a late chunk is blended in from, and over how long.
+#[derive(Debug, Clone)]
+struct Entry {
+    from: EntryFrom,
+    start: Timestamp,
+    duration_s: f64,
+}
+
+#[derive(Debug, Clone)]
+enum EntryFrom {
+    /// The compensated TCP target followed before the chunk.
+    Tcp(Pose),
+    /// The joint target followed before the chunk.
+    Joints(Vec<f64>),
+}
+
+impl Entry {
+    /// How far into the blend `now` is, in (0, 1); `None` once it is over.
+    fn progress(&self, now: Timestamp) -> Option<f64> {
+        let s = now.secs_since(self.start) / self.duration_s;
+        (s < 1.0).then_some(s.max(0.0))
+    }
 }
 
 fn arm_fault(op: &'static str) -> impl Fn(Error) -> ExecutionFault {
@@ -323,6 +354,8 @@ impl<K: TcpKinematics> Executor<K> {
                 compensated_tcp: None,
                 last_joint_target: None,
                 last_accepted: None,
+                fresh_chunk: false,
+                entry: None,
             };
             let r = self
                 .cycles(
@@ -476,6 +509,7 @@ impl<K: TcpKinematics> Executor<K> {
                     pending = None;
                     let resolved = self.resolve(&chunk, observed_tcp, cycle.model.dof())?;
                     cycle.scheduler.push(resolved, now);
+                    cycle.fresh_chunk = true;
                     self.report.chunks += 1;
                 }
                 Ok(Ok(PolicyOutput::Finished)) => {
@@ -760,7 +794,30 @@ impl<K: TcpKinematics> Executor<K> {
         let (q, desired, compensated) = match &b.target {
             ResolvedTarget::Tcp(desired) => {
                 let w = self.compensation_width(cycle, b.gripper_width_m);
-                let c = compensate(desired, w, &cycle.profile);
+                let mut c = compensate(desired, w, &cycle.profile);
+                if cycle.fresh_chunk {
+                    cycle.fresh_chunk = false;
+                    let e = &self.config.chunk_entry;
+                    let gap_m = (c.translation.vector - current_tcp.translation.vector).norm();
+                    let gap_rad = c.rotation.angle_to(&current_tcp.rotation);
+                    let blend = (gap_m > e.threshold_m || gap_rad > e.threshold_rad)
+                        && gap_m <= e.max_gap_m
+                        && gap_rad <= e.max_gap_rad;
+                    if blend {
+                        cycle.entry = Some(Entry {
+                            from: EntryFrom::Tcp(current_tcp),
+                            start: now,
+                            duration_s: (gap_m / e.speed_m_s).max(gap_rad / e.speed_rad_s),
+                        });
+                        self.report.chunk_entries += 1;
+                    }
+                }
+                if let Some(entry) = &cycle.entry {
+                    match (&entry.from, entry.progress(now)) {
+                        (EntryFrom::Tcp(from), Some(s)) => c = interpolate(from, &c, s),
+                        _ => cycle.entry = None,
+                    }
+                }
                 if let Some(why) = self.tcp_rejection(&c, &current_tcp) {
                     return self.reject(cycle, why);
                 }
@@ -771,6 +828,35 @@ impl<K: TcpKinematics> Executor<K> {
                 (q, Some(*desired), Some(c))
             }
             ResolvedTarget::Joints(q) => {
+                let mut q = q.clone();
+                if cycle.fresh_chunk {
+                    cycle.fresh_chunk = false;
+                    let e = &self.config.chunk_entry;
+                    let gap = q
+                        .iter()
+                        .zip(&seed)
+                        .map(|(a, b)| (a - b).abs())
+                        .fold(0.0, f64::max);
+                    if gap > e.threshold_rad && gap <= e.max_gap_rad {
+                        cycle.entry = Some(Entry {
+                            from: EntryFrom::Joints(seed.clone()),
+                            start: now,
+                            duration_s: gap / e.speed_rad_s,
+                        });
+                        self.report.chunk_entries += 1;
+                    }
+                }
+                if let Some(entry) = &cycle.entry {
+                    match (&entry.from, entry.progress(now)) {
+                        (EntryFrom::Joints(from), Some(s)) if from.len() == q.len() => {
+                            for (v, f) in q.iter_mut().zip(from) {
+                                *v = f + (*v - f) * s;
+                            }
+                        }
+                        _ => cycle.entry = None,
+                    }
+                }
+                let q = &q;
                 let tcp = self
                     .kin
                     .fk(q)

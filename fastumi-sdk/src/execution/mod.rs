@@ -39,7 +39,9 @@ pub mod smoothing;
 pub use action::{Action, ActionChunk, Observation, Target};
 pub use arm_kinematics::LoopKinematics;
 pub use compensation::compensate;
-pub use config::{CompensationWidth, ExecutionConfig, OrientationCone, SafetyConfig};
+pub use config::{
+    ChunkEntryConfig, CompensationWidth, ExecutionConfig, OrientationCone, SafetyConfig,
+};
 pub use ensemble::{EnsembleConfig, Scheduler};
 pub use episode_replay::{
     EpisodeReplayOptions, StartChoice, choose_start, demo_from_episode, replay_demo, replay_episode,

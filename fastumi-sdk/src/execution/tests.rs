@@ -283,6 +283,95 @@ fn a_slow_policy_does_not_hold_up_the_cycle() {
     assert_within_limits(&sim6_model(), &start_joints(), &o.log, 0.004);
 }
 
+/// A feedback law like `fastumi demo`'s policy: each chunk (10 actions, 0.1 s apart, from
+/// the observation's time) moves the TCP 15 % further from the observed pose toward a goal
+/// 10 cm along +x per action; finished after 4 s.
+fn feedback_policy(
+    clock: SimClock,
+    delay: fn(u32) -> Duration,
+) -> ScriptPolicy<impl FnMut(&Observation, u32) -> Result<PolicyOutput> + Send> {
+    let start = Arc::new(std::sync::Mutex::new(None::<Timestamp>));
+    ScriptPolicy {
+        calls: Arc::new(AtomicU32::new(0)),
+        clock,
+        delay,
+        f: move |o: &Observation, _n| {
+            let t0 = *start.lock().unwrap().get_or_insert(o.time());
+            if o.time().secs_since(t0) > 4.0 {
+                return Ok(PolicyOutput::Finished);
+            }
+            let here = o.tcp.value.translation.vector;
+            let goal = Vector3::new(0.4, 0.0, 0.4);
+            let actions = (0..10)
+                .map(|k| {
+                    let c = 1.0 - 0.85f64.powi(k + 1);
+                    let p = here + (goal - here) * c;
+                    Action {
+                        at: o.time() + Duration::from_secs_f64(0.1 * k as f64),
+                        target: Target::AbsoluteTcp(Pose::from_parts(
+                            p.into(),
+                            UnitQuaternion::identity(),
+                        )),
+                        gripper_width_m: 0.05,
+                    }
+                })
+                .collect();
+            Ok(PolicyOutput::Chunk(ActionChunk {
+                observed_at: o.time(),
+                reference: None,
+                actions,
+            }))
+        },
+    }
+}
+
+#[test]
+fn late_chunks_are_blended_in_not_jumped_to() {
+    // Each answer takes 450 ms (an ACT-sized model on 2 cores): the action due when it
+    // arrives is 6 cm past the observed pose, beyond the 5 cm step check. The loop blends
+    // from the target it follows into the chunk instead of refusing it.
+    fn slow(_: u32) -> Duration {
+        Duration::from_millis(450)
+    }
+    let o = run_sim(
+        CartesianKin::default(),
+        config(),
+        |c| feedback_policy(c, slow),
+        |_, _| {},
+    );
+    let report = o.result.unwrap();
+    assert_ran_clean(&report);
+    assert!(report.chunk_entries >= 1, "{report:?}");
+    assert!(report.actions_skipped >= 4 * report.chunks, "{report:?}");
+    assert_within_limits(&sim6_model(), &start_joints(), &o.log, 0.004);
+    // It got to the goal.
+    let last = &o.log.last().unwrap().1;
+    assert!((last[0] - 0.4).abs() < 0.005, "{last:?}");
+}
+
+#[test]
+fn without_the_blend_a_late_chunk_is_a_refused_step() {
+    // The same run with blending disabled (every gap beyond the blended range): the
+    // step check refuses the jump, which is what the blend exists to avoid.
+    fn slow(_: u32) -> Duration {
+        Duration::from_millis(450)
+    }
+    let mut cfg = config();
+    cfg.chunk_entry.max_gap_m = 0.0;
+    let o = run_sim(
+        CartesianKin::default(),
+        cfg,
+        |c| feedback_policy(c, slow),
+        |_, _| {},
+    );
+    assert!(
+        o.report.rejections.contains_key("TCP step too large"),
+        "{:?}",
+        o.report
+    );
+    assert!(o.report.fault.is_some());
+}
+
 #[test]
 fn relative_targets_compose_onto_the_observed_pose() {
     let o = run_sim(
