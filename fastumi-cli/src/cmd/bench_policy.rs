@@ -63,7 +63,7 @@ pub fn run(a: Args) -> CmdResult {
         .collect();
     print_table(&["case", "runs", "median ms", "p99 ms", "max ms"], &rows);
     println!(
-        "\nopenpi round trip / bare echo (medians, same run): {:.2}x\n",
+        "\nopenpi round trip / bare websocket with the same bytes each way (medians, same run): {:.2}x\n",
         r.round_trip_ratio
     );
     if !r.control_loop.is_empty() {
@@ -80,6 +80,9 @@ pub fn run(a: Args) -> CmdResult {
                     c.late_cycles.to_string(),
                     format!("{:.2}", c.max_lateness_ms),
                     c.heavy_inferences.to_string(),
+                    c.chunks.to_string(),
+                    c.chunk_entries.to_string(),
+                    c.rejections.to_string(),
                     c.fault.clone().unwrap_or_else(|| "-".into()),
                 ]
             })
@@ -94,6 +97,9 @@ pub fn run(a: Args) -> CmdResult {
                 "late",
                 "max late ms",
                 "heavy inferences",
+                "chunks",
+                "blended in",
+                "refused",
                 "fault",
             ],
             &rows,

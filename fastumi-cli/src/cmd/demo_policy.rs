@@ -1,7 +1,7 @@
 //! The last stage of `fastumi demo`: the committed demo ONNX policy
 //! (`fastumi-sdk/policy/models/demo_policy.onnx`, built into the binary) drives the
 //! simulated xArm 6 for a few simulated seconds through the execution loop, inference
-//! with tract on the blocking pool (the simulated clock waits for it).
+//! with tract on its own low-priority inference thread (the simulated clock waits for it).
 
 use std::path::{Path, PathBuf};
 use std::time::Duration;
@@ -103,7 +103,7 @@ pub fn policy_stage(plots: &Path) -> PolicyRow {
 /// Prints the stage.
 pub fn print_stage(p: &PolicyRow) {
     println!(
-        "\nRan the demo ONNX policy (a linear feedback law toward a goal 7 cm away, tract on the blocking pool) on the simulated xArm 6 for {POLICY_SECONDS:.0} s in {:.1} s of wall time:\n",
+        "\nRan the demo ONNX policy (a linear feedback law toward a goal 7 cm away, tract on its own low-priority thread) on the simulated xArm 6 for {POLICY_SECONDS:.0} s in {:.1} s of wall time:\n",
         p.wall_s
     );
     match (&p.report, &p.error) {

@@ -26,9 +26,10 @@ use crate::msgpack_numpy::{NdArray, pack};
 use crate::onnx::{OnnxModel, OnnxPolicy};
 use crate::onnx_build::{DEMO_RATE_HZ, act_sized, mlp_policy};
 use crate::openpi::{ClientOptions, OpenPiClient};
-use crate::server::{ServerReply, serve_echo, serve_openpi};
+use crate::server::{ServerReply, serve_echo, serve_fixed_reply, serve_openpi};
 use crate::session::{RunBounds, SimDevices, default_start_joints, run_on_sim};
 use crate::spec::{ImageDType, ImageLayout, ImageSpec, PolicySpec};
+use crate::worker::LazyWorker;
 
 /// Settings of the benchmark.
 #[derive(Debug, Clone)]
@@ -80,6 +81,12 @@ pub struct LoopCase {
     pub max_lateness_ms: f64,
     /// Inferences of the heavy model that ran during the loop.
     pub heavy_inferences: usize,
+    /// Chunks the loop executed.
+    pub chunks: u64,
+    /// Late chunks blended in from the target being followed.
+    pub chunk_entries: u64,
+    /// Refused targets.
+    pub rejections: u64,
     /// The fault, if one stopped the loop.
     pub fault: Option<String>,
 }
@@ -95,7 +102,7 @@ pub struct PolicyBenchReport {
     pub inference: Vec<Case>,
     /// Round trips: openpi server and the echo baseline.
     pub round_trip: Vec<Case>,
-    /// openpi round trip median over echo median.
+    /// openpi round trip median over the size-matched bare websocket's median.
     pub round_trip_ratio: f64,
     /// The control loop with and without the heavy model beside it.
     pub control_loop: Vec<LoopCase>,
@@ -244,10 +251,11 @@ pub fn run_policy_bench(cfg: &PolicyBenchConfig) -> Result<PolicyBenchReport> {
 async fn round_trips(n: usize, adapter: &mut Adapter, obs: &Observation) -> Result<Vec<Case>> {
     let obs_value = crate::openpi::observation_value(adapter, obs)?;
     let bytes = pack(&obs_value);
-    let reply = Value::Map(vec![(
+    let reply_value = Value::Map(vec![(
         Value::from("actions"),
         NdArray::from_f32(vec![16, 8], &[0.5; 128]).to_value(),
     )]);
+    let reply = reply_value.clone();
     let server = serve_openpi(Value::Map(vec![]), move |_| {
         ServerReply::Value(reply.clone())
     })
@@ -261,28 +269,18 @@ async fn round_trips(n: usize, adapter: &mut Adapter, obs: &Observation) -> Resu
         client.infer_bytes(bytes.clone()).await?;
         openpi.push(t.elapsed().as_secs_f64() * 1e3);
     }
+    // Baselines: a bare websocket that answers each observation with the openpi reply's
+    // bytes (size-matched: same bytes each way, no msgpack on either side), and one that
+    // echoes the whole observation back (an upper bound).
+    let reply_bytes = pack(&reply_value);
+    let fixed = serve_fixed_reply(reply_bytes.clone())
+        .await
+        .map_err(|e| PolicyError::Inference(format!("baseline server: {e}")))?;
+    let sized = bare_round_trips(&fixed.url(), &bytes, n).await?;
     let echo = serve_echo()
         .await
         .map_err(|e| PolicyError::Inference(format!("echo server: {e}")))?;
-    let (mut ws, _) = tokio_tungstenite::connect_async(echo.url())
-        .await
-        .map_err(|e| PolicyError::Inference(format!("echo connect: {e}")))?;
-    let mut bare = Vec::with_capacity(n);
-    for i in 0..=n {
-        let t = Instant::now();
-        ws.send(Message::Binary(bytes.clone().into()))
-            .await
-            .map_err(|e| PolicyError::Inference(format!("echo send: {e}")))?;
-        match ws.next().await {
-            Some(Ok(Message::Binary(_))) => {}
-            other => {
-                return Err(PolicyError::Inference(format!("echo reply: {other:?}")).into());
-            }
-        }
-        if i > 0 {
-            bare.push(t.elapsed().as_secs_f64() * 1e3);
-        }
-    }
+    let whole = bare_round_trips(&echo.url(), &bytes, n).await?;
     Ok(vec![
         Case {
             name: format!(
@@ -293,39 +291,80 @@ async fn round_trips(n: usize, adapter: &mut Adapter, obs: &Observation) -> Resu
             ms: Percentiles::of(&openpi),
         },
         Case {
-            name: "bare websocket echo of the same bytes (baseline)".into(),
+            name: format!(
+                "bare websocket, same bytes each way ({} KB in, {} B out; baseline)",
+                bytes.len() / 1024,
+                reply_bytes.len()
+            ),
             runs: n,
-            ms: Percentiles::of(&bare),
+            ms: Percentiles::of(&sized),
+        },
+        Case {
+            name: "bare websocket echo of the whole observation (upper bound)".into(),
+            runs: n,
+            ms: Percentiles::of(&whole),
         },
     ])
 }
 
-/// The demo policy, with (optionally) the heavy model inferring on the blocking pool at
-/// every call beside it; the heavy model's output is discarded (its random weights do not
-/// make executable actions), so the loop executes the demo policy's chunks while the heavy
-/// inference competes for the CPU.
+/// `n` timed round trips of `bytes` to a bare websocket server (after one untimed).
+async fn bare_round_trips(url: &str, bytes: &[u8], n: usize) -> Result<Vec<f64>> {
+    let (mut ws, _) = tokio_tungstenite::connect_async(url)
+        .await
+        .map_err(|e| PolicyError::Inference(format!("baseline connect: {e}")))?;
+    let mut v = Vec::with_capacity(n);
+    for i in 0..=n {
+        let t = Instant::now();
+        ws.send(Message::Binary(bytes.to_vec().into()))
+            .await
+            .map_err(|e| PolicyError::Inference(format!("baseline send: {e}")))?;
+        match ws.next().await {
+            Some(Ok(Message::Binary(_))) => {}
+            other => {
+                return Err(PolicyError::Inference(format!("baseline reply: {other:?}")).into());
+            }
+        }
+        if i > 0 {
+            v.push(t.elapsed().as_secs_f64() * 1e3);
+        }
+    }
+    Ok(v)
+}
+
+/// The demo policy, with (optionally) the heavy model inferring before each of its answers;
+/// the heavy model's output is discarded (its random weights do not make executable
+/// actions), so the loop executes the demo policy's chunks, each arriving as late as a real
+/// ACT's would, while the heavy inference competes for the CPU. Everything heavy (the 1080p
+/// frame, the crop, the model) runs on the policy's low-priority inference thread.
 struct Loaded {
     inner: OnnxPolicy,
-    heavy: Option<(Arc<OnnxModel>, Adapter)>,
+    heavy: Option<(Arc<OnnxModel>, Arc<std::sync::Mutex<Adapter>>, LazyWorker)>,
     count: Arc<std::sync::atomic::AtomicUsize>,
 }
 
 #[async_trait]
 impl Policy for Loaded {
     async fn infer(&mut self, obs: &Observation) -> fastumi_sdk::Result<PolicyOutput> {
-        if let Some((model, adapter)) = &mut self.heavy {
-            let mut frame_obs = obs.clone();
-            if frame_obs.gripper_width_m.is_none() {
+        if let Some((model, adapter, worker)) = &mut self.heavy {
+            if obs.gripper_width_m.is_none() {
                 return self.inner.infer(obs).await;
             }
-            if frame_obs.frame.is_none() {
-                frame_obs.frame = observation(true).frame;
-            }
-            let inputs = adapter.inputs(&frame_obs)?;
+            let mut frame_obs = obs.clone();
             let model = model.clone();
-            tokio::task::spawn_blocking(move || model.run(&inputs))
-                .await
-                .map_err(|e| PolicyError::Inference(e.to_string()))??;
+            let adapter = adapter.clone();
+            worker
+                .get()?
+                .run(move || {
+                    if frame_obs.frame.is_none() {
+                        frame_obs.frame = observation(true).frame;
+                    }
+                    let inputs = adapter
+                        .lock()
+                        .map_err(|_| PolicyError::Inference("adapter lock poisoned".into()))?
+                        .inputs(&frame_obs)?;
+                    model.run(&inputs)
+                })
+                .await??;
             self.count.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
         }
         self.inner.infer(obs).await
@@ -354,7 +393,15 @@ async fn loop_case(seconds: f64, heavy: Option<Arc<OnnxModel>>) -> Result<LoopCa
     let policy = Loaded {
         inner,
         heavy: match heavy {
-            Some(m) => Some((m, Adapter::new(act_spec(), 6, profile.max_width_m)?)),
+            Some(m) => Some((
+                m,
+                Arc::new(std::sync::Mutex::new(Adapter::new(
+                    act_spec(),
+                    6,
+                    profile.max_width_m,
+                )?)),
+                LazyWorker::default(),
+            )),
             None => None,
         },
         count: count.clone(),
@@ -389,6 +436,9 @@ async fn loop_case(seconds: f64, heavy: Option<Arc<OnnxModel>>) -> Result<LoopCa
         late_cycles: e.late_cycles,
         max_lateness_ms: e.max_lateness_s * 1e3,
         heavy_inferences: count.load(std::sync::atomic::Ordering::SeqCst),
+        chunks: e.chunks,
+        chunk_entries: e.chunk_entries,
+        rejections: e.rejections.values().sum(),
         fault: e.fault,
     })
 }

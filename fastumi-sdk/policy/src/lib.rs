@@ -13,6 +13,7 @@ pub mod server;
 pub mod session;
 pub mod spec;
 pub mod stats;
+pub mod worker;
 
 pub use adapter::Adapter;
 pub use error::{PolicyError, policy_error_of};

@@ -3,9 +3,9 @@
 //! The model is loaded, checked against the policy description and optimized once, before
 //! anything moves: a missing file, a model tract cannot read, an input the description
 //! does not feed (or feeds with the wrong shape or type), or an action output of the wrong
-//! size is a [`PolicyError`] naming it. Inference then runs on the blocking pool
-//! (`spawn_blocking`), never on the task or thread of the control loop; on the simulated
-//! clock that also holds simulated time still while the model runs, so simulated runs are
+//! size is a [`PolicyError`] naming it. Inference then runs on a thread of its own at a
+//! lower priority ([`crate::worker`]), never on the control loop's runtime; on the simulated
+//! clock simulated time holds still while the model runs, so simulated runs are
 //! deterministic.
 //!
 //! Inputs are matched by name: the description's `state.key` and `image.key` must be the
@@ -26,6 +26,7 @@ use crate::adapter::{Adapter, Inputs};
 use crate::error::{PolicyError, Result};
 use crate::msgpack_numpy::{DType, NdArray};
 use crate::stats::{PolicyStats, Readiness};
+use crate::worker::LazyWorker;
 
 /// One model input and where its tensor comes from.
 #[derive(Debug, Clone, PartialEq)]
@@ -310,6 +311,7 @@ pub struct OnnxPolicy {
     adapter: Arc<Mutex<Adapter>>,
     stats: PolicyStats,
     readiness: Readiness,
+    worker: LazyWorker,
 }
 
 impl std::fmt::Debug for OnnxPolicy {
@@ -327,10 +329,12 @@ impl OnnxPolicy {
         Ok(Self::new(model, adapter))
     }
 
-    /// A policy over a loaded model.
+    /// A policy over a loaded model; it infers on a thread of its own
+    /// ([`crate::worker::InferenceWorker`], started at the first inference).
     pub fn new(model: OnnxModel, adapter: Adapter) -> Self {
         let stats = PolicyStats::default();
         OnnxPolicy {
+            worker: LazyWorker::default(),
             model: Arc::new(model),
             adapter: Arc::new(Mutex::new(adapter)),
             readiness: Readiness::counting(stats.clone()),
@@ -353,33 +357,38 @@ impl OnnxPolicy {
 impl Policy for OnnxPolicy {
     async fn infer(&mut self, observation: &Observation) -> fastumi_sdk::Result<PolicyOutput> {
         let t0 = Instant::now();
-        let model = self.model.clone();
-        let adapter = self.adapter.clone();
-        let obs = observation.clone();
         let inputs = {
-            let adapter = adapter.clone();
-            let obs = obs.clone();
-            tokio::task::spawn_blocking(move || {
-                adapter
-                    .lock()
-                    .map_err(|_| PolicyError::Inference("the adapter lock was poisoned".into()))?
-                    .inputs(&obs)
-            })
-            .await
-            .map_err(|e| PolicyError::Inference(format!("input task: {e}")))?
+            let adapter = self.adapter.clone();
+            let obs = observation.clone();
+            self.worker
+                .get()?
+                .run(move || {
+                    adapter
+                        .lock()
+                        .map_err(|_| {
+                            PolicyError::Inference("the adapter lock was poisoned".into())
+                        })?
+                        .inputs(&obs)
+                })
+                .await?
         };
         let Some(inputs) = self.readiness.check(observation, inputs)? else {
             return Ok(PolicyOutput::Chunk(Readiness::empty_chunk(observation)));
         };
-        let chunk = tokio::task::spawn_blocking(move || {
-            let (values, shape) = model.run(&inputs)?;
-            adapter
-                .lock()
-                .map_err(|_| PolicyError::Inference("the adapter lock was poisoned".into()))?
-                .chunk(&obs, &values, &shape)
-        })
-        .await
-        .map_err(|e| PolicyError::Inference(format!("inference task: {e}")))??;
+        let model = self.model.clone();
+        let adapter = self.adapter.clone();
+        let obs = observation.clone();
+        let chunk = self
+            .worker
+            .get()?
+            .run(move || {
+                let (values, shape) = model.run(&inputs)?;
+                adapter
+                    .lock()
+                    .map_err(|_| PolicyError::Inference("the adapter lock was poisoned".into()))?
+                    .chunk(&obs, &values, &shape)
+            })
+            .await??;
         self.stats.record(t0.elapsed());
         Ok(PolicyOutput::Chunk(chunk))
     }

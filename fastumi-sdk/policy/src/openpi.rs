@@ -33,6 +33,7 @@ use crate::adapter::Adapter;
 use crate::error::{PolicyError, Result};
 use crate::msgpack_numpy::{NdArray, map_get, pack, unpack};
 use crate::stats::{PolicyStats, Readiness};
+use crate::worker::LazyWorker;
 
 type Ws = WebSocketStream<MaybeTlsStream<TcpStream>>;
 
@@ -276,6 +277,7 @@ pub struct OpenPiPolicy {
     adapter: Arc<Mutex<Adapter>>,
     stats: PolicyStats,
     readiness: Readiness,
+    worker: LazyWorker,
 }
 
 impl std::fmt::Debug for OpenPiPolicy {
@@ -295,6 +297,7 @@ impl OpenPiPolicy {
             adapter: Arc::new(Mutex::new(adapter)),
             readiness: Readiness::counting(stats.clone()),
             stats,
+            worker: LazyWorker::default(),
         }
     }
 
@@ -313,17 +316,20 @@ impl OpenPiPolicy {
 impl Policy for OpenPiPolicy {
     async fn infer(&mut self, observation: &Observation) -> fastumi_sdk::Result<PolicyOutput> {
         let t0 = Instant::now();
-        // Cropping a full-size frame and packing it is CPU work: off the runtime's threads.
+        // Cropping a full-size frame and packing it is CPU work: on the low-priority
+        // inference thread, off the runtime the control loop runs on.
         let adapter = self.adapter.clone();
         let obs = observation.clone();
-        let encoded = tokio::task::spawn_blocking(move || {
-            let mut a = adapter
-                .lock()
-                .map_err(|_| PolicyError::Inference("the adapter lock was poisoned".into()))?;
-            observation_value(&mut a, &obs).map(|v| pack(&v))
-        })
-        .await
-        .map_err(|e| PolicyError::Inference(format!("encoding task: {e}")))?;
+        let encoded = self
+            .worker
+            .get()?
+            .run(move || {
+                let mut a = adapter
+                    .lock()
+                    .map_err(|_| PolicyError::Inference("the adapter lock was poisoned".into()))?;
+                observation_value(&mut a, &obs).map(|v| pack(&v))
+            })
+            .await?;
         let bytes = match self.readiness.check(observation, encoded)? {
             Some(b) => b,
             None => return Ok(PolicyOutput::Chunk(Readiness::empty_chunk(observation))),

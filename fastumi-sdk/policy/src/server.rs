@@ -1,7 +1,7 @@
 //! A minimal openpi-protocol policy server on loopback, for tests, benchmarks and trying
 //! `fastumi run` without a GPU: metadata first, then one reply per observation, the error
-//! path as openpi's (a text frame, then close 1011). It also has a bare echo mode, the
-//! baseline of the round-trip benchmark. Binds 127.0.0.1 unless told otherwise.
+//! path as openpi's (a text frame, then close 1011). It also has bare modes (echo, and a
+//! fixed reply of the openpi reply's size), the baselines of the round-trip benchmark. Binds 127.0.0.1 unless told otherwise.
 
 use std::net::SocketAddr;
 use std::sync::{Arc, Mutex};
@@ -58,30 +58,44 @@ impl Drop for LoopbackServer {
 
 type Handler = Box<dyn FnMut(&Value) -> ServerReply + Send>;
 
+/// What the server answers a binary frame with.
+enum Mode {
+    /// The frame itself.
+    Echo,
+    /// These bytes, whatever came in (no decoding).
+    Fixed(Vec<u8>),
+    /// The openpi protocol.
+    OpenPi(Handler),
+}
+
 /// Serves the openpi protocol on 127.0.0.1 (an ephemeral port): `metadata` on connect,
 /// then `handler`'s reply to each observation. Connections are served one at a time.
 pub async fn serve_openpi(
     metadata: Value,
     handler: impl FnMut(&Value) -> ServerReply + Send + 'static,
 ) -> std::io::Result<LoopbackServer> {
-    serve(Some(metadata), Some(Box::new(handler))).await
+    serve(Some(metadata), Mode::OpenPi(Box::new(handler))).await
 }
 
 /// A bare websocket echo server on 127.0.0.1: each binary frame comes back as it was.
 pub async fn serve_echo() -> std::io::Result<LoopbackServer> {
-    serve(None, None).await
+    serve(None, Mode::Echo).await
 }
 
-async fn serve(
-    metadata: Option<Value>,
-    handler: Option<Handler>,
-) -> std::io::Result<LoopbackServer> {
+/// A bare websocket server on 127.0.0.1 that answers each binary frame with `reply`, as
+/// is, without decoding either: with the openpi request's bytes in and its reply's bytes
+/// out, the size-matched baseline of a round trip.
+pub async fn serve_fixed_reply(reply: Vec<u8>) -> std::io::Result<LoopbackServer> {
+    serve(None, Mode::Fixed(reply)).await
+}
+
+async fn serve(metadata: Option<Value>, mode: Mode) -> std::io::Result<LoopbackServer> {
     let listener = TcpListener::bind(("127.0.0.1", 0)).await?;
     let addr = listener.local_addr()?;
     let headers = Arc::new(Mutex::new(Vec::new()));
     let seen = headers.clone();
     let task = tokio::spawn(async move {
-        let mut handler = handler;
+        let mut mode = mode;
         while let Ok((tcp, _)) = listener.accept().await {
             let _ = tcp.set_nodelay(true);
             let seen = seen.clone();
@@ -109,11 +123,24 @@ async fn serve(
                 let Message::Binary(bytes) = msg else {
                     continue;
                 };
-                let Some(h) = handler.as_mut() else {
-                    if ws.send(Message::Binary(bytes)).await.is_err() {
-                        break;
+                let h = match &mut mode {
+                    Mode::Echo => {
+                        if ws.send(Message::Binary(bytes)).await.is_err() {
+                            break;
+                        }
+                        continue;
                     }
-                    continue;
+                    Mode::Fixed(reply) => {
+                        if ws
+                            .send(Message::Binary(reply.clone().into()))
+                            .await
+                            .is_err()
+                        {
+                            break;
+                        }
+                        continue;
+                    }
+                    Mode::OpenPi(h) => h,
                 };
                 let reply = match unpack(&bytes) {
                     Ok(obs) => h(&obs),
