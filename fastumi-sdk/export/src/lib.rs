@@ -1,7 +1,6 @@
 #![doc = include_str!("../README.md")]
 #![warn(missing_docs)]
 
-mod atomic;
 pub mod error;
 pub mod image;
 pub mod lerobot;

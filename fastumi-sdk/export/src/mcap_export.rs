@@ -29,7 +29,6 @@ use mcap::records::MessageHeader;
 use serde::Serialize;
 use serde_json::{Value, json};
 
-use crate::atomic;
 use crate::error::ExportError;
 use crate::image::{ImageSize, crop_resize};
 use crate::schemas;
@@ -107,7 +106,12 @@ fn log(t: f64, level: u8, message: String) -> Value {
 
 /// Exports one episode to `out` (written under a temporary name, renamed when complete).
 pub fn export_mcap(input: &Path, out: &Path, opts: &McapOptions) -> Result<McapSummary> {
-    atomic::refuse_existing(out, "--out")?;
+    if out.exists() {
+        return Err(Error::config(
+            "--out",
+            format!("{} already exists", out.display()),
+        ));
+    }
     let ctx = input.display().to_string();
     let bad = |detail: String| Error::invalid_data(&ctx, detail);
     let reader = EpisodeReader::open(input)?;
@@ -331,16 +335,12 @@ pub fn export_mcap(input: &Path, out: &Path, opts: &McapOptions) -> Result<McapS
     }
     events.sort_by(|a, b| a.0.total_cmp(&b.0));
 
-    let partial = atomic::partial_path(out);
-    let written = write_file(&partial, &reader, info, opts, &events);
-    let topics = match written {
-        Ok(t) => t,
-        Err(e) => {
-            let _ = std::fs::remove_file(&partial);
-            return Err(e);
-        }
-    };
-    atomic::commit(&partial, out)?;
+    // The file appears under `out` only when complete (fastumi_sdk::atomic).
+    let mut topics = BTreeMap::new();
+    fastumi_sdk::atomic::write_with(out, &fastumi_sdk::atomic::temp_path(out), true, |tmp| {
+        topics = write_file(tmp, &reader, info, opts, &events)?;
+        Ok(())
+    })?;
     let bytes = std::fs::metadata(out).map(|m| m.len()).unwrap_or(0);
     Ok(McapSummary {
         input: input.to_path_buf(),

@@ -32,7 +32,6 @@ use fastumi_sdk::convert::{ConvertOptions, ConvertTarget};
 use fastumi_sdk::{Error, Result};
 use serde::Serialize;
 
-use crate::atomic;
 use crate::image::ImageSize;
 use crate::video::VideoSettings;
 
@@ -248,7 +247,12 @@ pub fn export_lerobot(
     if paths.is_empty() {
         return Err(Error::invalid_data("episode list", "no episode files"));
     }
-    atomic::refuse_existing(out, "--out")?;
+    if out.exists() {
+        return Err(Error::config(
+            "--out",
+            format!("{} already exists", out.display()),
+        ));
+    }
     if !(opts.data_file_mb > 0.0 && opts.video_file_mb > 0.0 && opts.chunks_size > 0) {
         return Err(Error::config(
             "file sizes",
@@ -262,12 +266,49 @@ pub fn export_lerobot(
     };
     let mut video = opts.video;
     video.fps = fps;
-    let partial = atomic::partial_path(out);
-    if partial.exists() {
-        std::fs::remove_dir_all(&partial).map_err(|e| Error::io("removing", &partial, e))?;
-    }
+    // The dataset appears under `out` only when complete (fastumi_sdk::atomic).
+    let mut result = None;
+    fastumi_sdk::atomic::write_dir_with(out, |partial| {
+        result = Some(export_into(paths, partial, opts, video, progress)?);
+        Ok(())
+    })?;
+    let (outcomes, quality, files) =
+        result.ok_or_else(|| Error::invalid_data("export", "the dataset was not written"))?;
+    let exported = outcomes.iter().filter(|o| o.error.is_none()).count();
+    Ok(LerobotSummary {
+        output: out.to_path_buf(),
+        frames: outcomes.iter().map(|o| o.frames).sum(),
+        failed: outcomes.len() - exported,
+        exported,
+        episodes: outcomes,
+        fps,
+        video_psnr_db: if quality.1 == 0 {
+            f64::NAN
+        } else {
+            10.0 * (255.0f64 * 255.0 / (quality.0 / quality.1 as f64).max(1e-12)).log10()
+        },
+        video_bytes: quality.2,
+        data_files: files.0,
+        video_files: files.1,
+        elapsed_s: t0.elapsed().as_secs_f64(),
+    })
+}
+
+/// Per-input outcomes; squared error, samples compared and bytes of the video; data and
+/// video files written.
+type Written = (Vec<EpisodeOutcome>, (f64, u64, u64), (usize, usize));
+
+/// Writes the dataset into `partial` (removed by the caller on error).
+fn export_into(
+    paths: &[PathBuf],
+    partial: &Path,
+    opts: &LerobotOptions,
+    video: VideoSettings,
+    progress: &(dyn Fn(LerobotEvent) + Sync),
+) -> Result<Written> {
+    let fps = video.fps;
     let names = prepare::state_names(&opts.convert);
-    let mut sink = writer::DatasetWriter::new(&partial, fps, names, opts)?;
+    let mut sink = writer::DatasetWriter::new(partial, fps, names, opts)?;
     let jobs = opts.jobs.max(1);
     let window = 2 * jobs;
     let next = AtomicUsize::new(0);
@@ -365,12 +406,9 @@ pub fn export_lerobot(
         }
     });
     if let Some(e) = write_error {
-        let _ = std::fs::remove_dir_all(&partial);
         return Err(e);
     }
-    let exported = outcomes.iter().filter(|o| o.error.is_none()).count();
-    if exported == 0 {
-        let _ = std::fs::remove_dir_all(&partial);
+    if outcomes.iter().all(|o| o.error.is_some()) {
         let first = outcomes
             .iter()
             .find_map(|o| {
@@ -384,31 +422,8 @@ pub fn export_lerobot(
             format!("no episode could be exported ({first})"),
         ));
     }
-    let files = match sink.finish() {
-        Ok(f) => f,
-        Err(e) => {
-            let _ = std::fs::remove_dir_all(&partial);
-            return Err(e);
-        }
-    };
-    atomic::commit(&partial, out)?;
-    Ok(LerobotSummary {
-        output: out.to_path_buf(),
-        frames: outcomes.iter().map(|o| o.frames).sum(),
-        failed: outcomes.len() - exported,
-        exported,
-        episodes: outcomes,
-        fps,
-        video_psnr_db: if quality.1 == 0 {
-            f64::NAN
-        } else {
-            10.0 * (255.0f64 * 255.0 / (quality.0 / quality.1 as f64).max(1e-12)).log10()
-        },
-        video_bytes: quality.2,
-        data_files: files.0,
-        video_files: files.1,
-        elapsed_s: t0.elapsed().as_secs_f64(),
-    })
+    let files = sink.finish()?;
+    Ok((outcomes, quality, files))
 }
 
 /// Whether the state of `target` is a pose (so `names` are pose axes) or joints.
