@@ -81,13 +81,24 @@ struct DataFile {
     rows: u64,
 }
 
+/// The current `meta/episodes` parquet; rolls over by size like the data files (LeRobot
+/// uses the same limit for both).
+struct EpisodesFile {
+    at: FileIndex,
+    writer: ArrowWriter<File>,
+    rows: u64,
+}
+
 struct VideoFile {
     at: FileIndex,
     mp4: Mp4Writer,
 }
 
-/// Per-episode facts for `meta/episodes`.
+/// Per-episode facts for `meta/episodes` (written as soon as the episode is appended, so
+/// nothing per episode stays in memory).
 struct EpisodeRow {
+    index: usize,
+    meta_at: FileIndex,
     task: String,
     length: usize,
     data_at: FileIndex,
@@ -119,7 +130,9 @@ pub struct DatasetWriter {
     video_files: usize,
     video_size: Option<(u32, u32)>,
     tasks: Vec<String>,
-    episodes: Vec<EpisodeRow>,
+    episodes: usize,
+    meta: Option<EpisodesFile>,
+    meta_next: FileIndex,
     total_frames: u64,
     state: VectorStats,
     action: VectorStats,
@@ -190,7 +203,9 @@ impl DatasetWriter {
             video_files: 0,
             video_size: None,
             tasks: Vec::new(),
-            episodes: Vec::new(),
+            episodes: 0,
+            meta: None,
+            meta_next: FileIndex::default(),
             total_frames: 0,
             image: ImageStats::default(),
             scalars: (0..DEFAULT_FEATURES.len())
@@ -220,7 +235,7 @@ impl DatasetWriter {
                 ),
             ));
         }
-        let episode_index = self.episodes.len();
+        let episode_index = self.episodes;
         let task_index = match self.tasks.iter().position(|t| *t == p.task) {
             Some(i) => i,
             None => {
@@ -369,7 +384,10 @@ impl DatasetWriter {
             all.merge(s);
         }
         self.total_frames += n as u64;
-        self.episodes.push(EpisodeRow {
+        self.episodes += 1;
+        self.write_episode(EpisodeRow {
+            index: episode_index,
+            meta_at: FileIndex::default(),
             task: p.task,
             length: n,
             data_at,
@@ -377,7 +395,7 @@ impl DatasetWriter {
             video_at,
             from_frame,
             stats,
-        });
+        })?;
         Ok(episode_index)
     }
 
@@ -402,38 +420,83 @@ impl DatasetWriter {
     pub fn finish(mut self) -> Result<(usize, usize)> {
         self.close_data()?;
         self.close_video()?;
-        self.write_episodes()?;
+        self.close_episodes()?;
         self.write_tasks()?;
         self.write_info()?;
         self.write_stats()?;
         Ok((self.data_files, self.video_files))
     }
 
-    fn write_episodes(&self) -> Result<()> {
+    /// Writes one episode's `meta/episodes` row, first closing the current file when the
+    /// row would take it to the data file limit.
+    fn write_episode(&mut self, mut row: EpisodeRow) -> Result<()> {
+        let size = |m: &EpisodesFile| m.writer.bytes_written() + m.writer.in_progress_size();
+        if let Some(m) = &self.meta
+            && m.rows > 0
+            && (size(m) as u64 + size(m) as u64 / m.rows) >= self.data_limit
+        {
+            self.close_episodes()?;
+        }
+        let at = match &self.meta {
+            Some(m) => m.at,
+            None => self.meta_next,
+        };
+        row.meta_at = at;
+        let batch = self.episode_batch(std::slice::from_ref(&row))?;
+        if self.meta.is_none() {
+            self.meta_next = at.next(self.chunks_size);
+            let path = self.root.join(at.rel("meta/episodes", None, "parquet"));
+            if let Some(dir) = path.parent() {
+                std::fs::create_dir_all(dir).map_err(io(dir))?;
+            }
+            let file = File::create(&path).map_err(io(&path))?;
+            // Row groups of at most 64 episodes: little buffered, little footer per episode.
+            let props = WriterProperties::builder()
+                .set_compression(Compression::SNAPPY)
+                .set_max_row_group_size(64)
+                .build();
+            let writer = ArrowWriter::try_new(file, batch.schema(), Some(props))
+                .map_err(ExportError::from)?;
+            self.meta = Some(EpisodesFile {
+                at,
+                writer,
+                rows: 0,
+            });
+        }
+        let m = self
+            .meta
+            .as_mut()
+            .ok_or_else(|| Error::invalid_data("dataset", "no episodes file"))?;
+        m.writer.write(&batch).map_err(ExportError::from)?;
+        m.rows += 1;
+        Ok(())
+    }
+
+    fn close_episodes(&mut self) -> Result<()> {
+        if let Some(m) = self.meta.take() {
+            let file = m.writer.into_inner().map_err(ExportError::from)?;
+            file.sync_all()
+                .map_err(|e| Error::io("syncing", &self.root, e))?;
+        }
+        Ok(())
+    }
+
+    fn episode_batch(&self, rows: &[EpisodeRow]) -> Result<RecordBatch> {
         let fps = self.fps as f64;
         let ints = |f: &dyn Fn(&EpisodeRow) -> i64| -> ArrayRef {
-            Arc::new(Int64Array::from(
-                self.episodes.iter().map(f).collect::<Vec<_>>(),
-            ))
+            Arc::new(Int64Array::from(rows.iter().map(f).collect::<Vec<_>>()))
         };
         let floats = |f: &dyn Fn(&EpisodeRow) -> f64| -> ArrayRef {
-            Arc::new(Float64Array::from(
-                self.episodes.iter().map(f).collect::<Vec<_>>(),
-            ))
+            Arc::new(Float64Array::from(rows.iter().map(f).collect::<Vec<_>>()))
         };
         let mut tasks = ListBuilder::new(StringBuilder::new());
-        for e in &self.episodes {
+        for e in rows {
             tasks.values().append_value(&e.task);
             tasks.append(true);
         }
         let vk = format!("videos/{VIDEO_KEY}");
         let mut cols: Vec<(String, ArrayRef)> = vec![
-            (
-                "episode_index".into(),
-                Arc::new(Int64Array::from(
-                    (0..self.episodes.len() as i64).collect::<Vec<_>>(),
-                )),
-            ),
+            ("episode_index".into(), ints(&|e| e.index as i64)),
             ("tasks".into(), Arc::new(tasks.finish())),
             ("length".into(), ints(&|e| e.length as i64)),
             ("data/chunk_index".into(), ints(&|e| e.data_at.chunk as i64)),
@@ -460,17 +523,21 @@ impl DatasetWriter {
                 format!("{vk}/to_timestamp"),
                 floats(&|e| (e.from_frame + e.length as u64) as f64 / fps),
             ),
-            ("meta/episodes/chunk_index".into(), ints(&|_| 0)),
-            ("meta/episodes/file_index".into(), ints(&|_| 0)),
+            (
+                "meta/episodes/chunk_index".into(),
+                ints(&|e| e.meta_at.chunk as i64),
+            ),
+            (
+                "meta/episodes/file_index".into(),
+                ints(&|e| e.meta_at.file as i64),
+            ),
         ];
-        let features = self.episodes.first().map(|e| e.stats.len()).unwrap_or(0);
+        let features = rows.first().map(|e| e.stats.len()).unwrap_or(0);
         for f in 0..features {
-            let Some((name, first, image)) = self.episodes.first().and_then(|e| e.stats.get(f))
-            else {
+            let Some((name, first, image)) = rows.first().and_then(|e| e.stats.get(f)) else {
                 continue;
             };
-            let per_episode: Vec<&Stats> = self
-                .episodes
+            let per_episode: Vec<&Stats> = rows
                 .iter()
                 .filter_map(|e| e.stats.get(f).map(|s| &s.1))
                 .collect();
@@ -505,11 +572,7 @@ impl DatasetWriter {
             );
             cols.push((format!("stats/{name}/count"), Arc::new(counts)));
         }
-        let batch = RecordBatch::try_from_iter(cols).map_err(ExportError::from)?;
-        write_parquet(
-            &self.root.join("meta/episodes/chunk-000/file-000.parquet"),
-            &batch,
-        )
+        Ok(RecordBatch::try_from_iter(cols).map_err(ExportError::from)?)
     }
 
     fn write_tasks(&self) -> Result<()> {
@@ -585,7 +648,7 @@ impl DatasetWriter {
                 json!({"dtype": dtype, "shape": [1], "names": null}),
             );
         }
-        let e = self.episodes.len();
+        let e = self.episodes;
         let info = json!({
             "codebase_version": "v3.0",
             "robot_type": self.robot_type,
