@@ -94,7 +94,7 @@ fn a_recorded_session_exports_to_a_dataset_the_python_tools_accept() {
     let leftovers: Vec<_> = std::fs::read_dir(&dir)
         .unwrap()
         .filter_map(|e| e.ok())
-        .filter(|e| e.file_name().to_string_lossy().contains(".partial"))
+        .filter(|e| e.file_name().to_string_lossy().ends_with(".tmp"))
         .collect();
     assert!(leftovers.is_empty());
     assert!(export_lerobot(&files, &out, &opts, &|_| {}).is_err());
@@ -126,6 +126,9 @@ fn data_and_video_files_roll_over_by_size_and_chunks_fill_up() {
         "data/chunk-000/file-001.parquet",
         "data/chunk-001/file-000.parquet",
         "videos/observation.images.front/chunk-001/file-000.mp4",
+        // meta/episodes rolls over by the data file limit, as LeRobot's does.
+        "meta/episodes/chunk-000/file-001.parquet",
+        "meta/episodes/chunk-001/file-000.parquet",
     ] {
         assert!(out.join(rel).is_file(), "{rel}");
     }
@@ -181,12 +184,11 @@ fn bad_episodes_are_named_and_the_others_still_exported() {
     let e = export_lerobot(std::slice::from_ref(&no_width), &none, &opts, &|_| {}).unwrap_err();
     assert!(e.to_string().contains("no gripper width track"), "{e}");
     assert!(!none.exists());
-    assert!(std::fs::read_dir(&dir).unwrap().all(|e| {
-        !e.unwrap()
-            .file_name()
-            .to_string_lossy()
-            .contains(".partial")
-    }));
+    assert!(
+        std::fs::read_dir(&dir)
+            .unwrap()
+            .all(|e| { !e.unwrap().file_name().to_string_lossy().ends_with(".tmp") })
+    );
 }
 
 #[test]

@@ -6,12 +6,9 @@ PyAV, looks each data row up at from_timestamp + timestamp (tolerance 1e-4 s, Le
 compares the decoded image with the episode's frame, and recomputes stats.json and the
 per-episode stats with numpy.
 
-Image quality, two checks: the decoded luma (BT.601, what the codec spends most of its
-bits on) must reach min PSNR against the source's; and the decoded RGB may lose at most
-4 dB more than the yuv420p pixel format alone (a round trip through FFmpeg's scaler with no
-codec), which catches a wrong colour matrix, range or channel order (those cost far more).
-yuv420p is LeRobot's format; on these small synthetic frames with saturated colour edges
-its chroma subsampling alone caps RGB PSNR near 31-34 dB, whatever the codec.
+Image quality: every decoded frame (PyAV's RGB conversion, what LeRobot's decoders use) must
+reach min PSNR in RGB against the episode's frame; the worst frame is reported, with its luma
+PSNR and what yuv420p alone (FFmpeg's scaler, no codec) keeps of that frame, for context.
 """
 import json, sys, os
 import numpy as np, pyarrow as pa, pyarrow.parquet as pq, av, h5py
@@ -41,7 +38,19 @@ assert pandas_meta["index_columns"] == ["task"], pandas_meta
 task_of = dict(zip(tasks.column("task_index").to_pylist(), tasks.column("task").to_pylist()))
 assert len(task_of) == info["total_tasks"]
 
-eps = pq.read_table(os.path.join(root, "meta/episodes/chunk-000/file-000.parquet"))
+# meta/episodes: every file (they roll over by size), each row saying which file it is in.
+import glob
+meta_files = sorted(glob.glob(os.path.join(root, "meta/episodes/chunk-*/file-*.parquet")))
+assert meta_files and meta_files[0].endswith("chunk-000/file-000.parquet"), meta_files
+parts = []
+for mf in meta_files:
+    t = pq.read_table(mf)
+    c, f = int(mf.split("chunk-")[-1][:3]), int(mf.split("file-")[-1][:3])
+    assert set(t.column("meta/episodes/chunk_index").to_pylist()) == {c}, mf
+    assert set(t.column("meta/episodes/file_index").to_pylist()) == {f}, mf
+    parts.append(t)
+eps = pa.concat_tables(parts)
+assert eps.column("episode_index").to_pylist() == list(range(len(eps)))
 want_types = {"episode_index": pa.int64(), "tasks": pa.list_(pa.string()), "length": pa.int64(),
               "data/chunk_index": pa.int64(), "data/file_index": pa.int64(),
               "dataset_from_index": pa.int64(), "dataset_to_index": pa.int64(),
@@ -107,7 +116,8 @@ def yuv420_round_trip(rgb):
     f = av.VideoFrame.from_ndarray(np.ascontiguousarray(rgb), format="rgb24")
     return f.reformat(format="yuv420p").reformat(format="rgb24").to_ndarray()
 
-worst_y = worst_gap = worst_rgb = 1e9
+worst = None  # (rgb psnr, episode, frame, luma psnr, yuv420p-alone psnr)
+rgb_all = []
 checked = 0
 img_all = []
 for e, src in zip(eps, sources):
@@ -128,13 +138,14 @@ for e, src in zip(eps, sources):
         assert abs(times[k] - q) < 1e-4, (e["episode_index"], j, times[k], q)
         dec = frames[k][1]
         rgb = psnr(dec, img[j])
-        worst_rgb = min(worst_rgb, rgb)
-        worst_gap = min(worst_gap, rgb - psnr(yuv420_round_trip(img[j]), img[j]))
-        worst_y = min(worst_y, psnr(luma(dec), luma(img[j])))
+        rgb_all.append(rgb)
+        if worst is None or rgb < worst[0]:
+            worst = (rgb, e["episode_index"], j, psnr(luma(dec), luma(img[j])),
+                     psnr(yuv420_round_trip(img[j]), img[j]))
         checked += 1
 assert checked == info["total_frames"]
-assert worst_y >= min_psnr, f"worst luma PSNR {worst_y:.2f} dB < {min_psnr}"
-assert worst_gap >= -4.0, f"the codec loses {-worst_gap:.2f} dB more than yuv420p alone"
+assert worst[0] >= min_psnr, (f"episode {worst[1]} frame {worst[2]}: RGB PSNR {worst[0]:.2f} dB < {min_psnr} "
+                              f"(luma {worst[3]:.2f} dB, yuv420p alone {worst[4]:.2f} dB)")
 
 # Stats: numpy on the same data.
 def np_stats(x):
@@ -170,6 +181,6 @@ for e in eps:
     want = np_stats(vec(rows[e["episode_index"]], "observation.state"))
     for s, v in want.items():
         close(f"episode {e['episode_index']} state/{s}", e[f"stats/observation.state/{s}"], v)
-print(f"lerobot ok: {len(eps)} episodes, {checked} frames, {len(data_files)} data files, "
-      f"{len(decoded)} video files, worst PSNR luma {worst_y:.2f} dB, RGB {worst_rgb:.2f} dB "
-      f"({worst_gap:+.2f} dB against yuv420p alone)")
+print(f"lerobot ok: {len(eps)} episodes in {len(meta_files)} meta files, {checked} frames, {len(data_files)} data files, "
+      f"{len(decoded)} video files, RGB PSNR median {np.median(rgb_all):.2f} dB, worst {worst[0]:.2f} dB "
+      f"(episode {worst[1]} frame {worst[2]}; its luma {worst[3]:.2f} dB, yuv420p alone {worst[4]:.2f} dB)")

@@ -26,8 +26,9 @@ pub const RATE_HZ: f64 = 20.0;
 /// An episode recorded from the simulated scenario and camera (`n` steps at 20 Hz from
 /// `t0`), with a gripper track unless `width` is false.
 pub fn sim_episode(path: &Path, n: usize, t0: f64, width: bool) -> Episode {
-    // Rendered at 4x and box-filtered down, as a lens and sensor would: the simulator's
-    // aliased hard edges are not what a camera records (4:2:0 chroma alone loses 10 dB on them).
+    // Rendered at 4x and box-filtered down (the sensor's pixel aperture), then blurred by a
+    // lens-like point spread function (`lens_blur`): the simulator draws hard edges that no
+    // camera records. On the sharp frames yuv420p alone (no codec) caps RGB PSNR at 33.6 dB.
     const S: u32 = 4;
     let config = SimCameraConfig {
         width: W * S,
@@ -55,7 +56,9 @@ pub fn sim_episode(path: &Path, n: usize, t0: f64, width: bool) -> Episode {
                 }
             }
         }
-        images.push(&small).unwrap();
+        images
+            .push(&lens_blur(&small, W as usize, H as usize))
+            .unwrap();
     }
     let poses: Vec<_> = times.iter().map(|&t| scenario.pose_at(t)).collect();
     let rel: Vec<f64> = times.iter().map(|t| t - t0).collect();
@@ -78,6 +81,43 @@ pub fn sim_episode(path: &Path, n: usize, t0: f64, width: bool) -> Episode {
     )
     .unwrap();
     ep
+}
+
+/// A Gaussian point spread function of sigma 0.7 px over an interleaved RGB frame
+/// (separable, 5 taps, edges clamped): about what a good lens and sensor deliver (MTF50
+/// near 0.27 cycles/px). With it yuv420p alone keeps RGB PSNR at 38 dB on these frames.
+pub fn lens_blur(rgb: &[u8], w: usize, h: usize) -> Vec<u8> {
+    const SIGMA: f64 = 0.7;
+    let taps: Vec<f64> = (-2i32..=2)
+        .map(|d| (-(d * d) as f64 / (2.0 * SIGMA * SIGMA)).exp())
+        .collect();
+    let sum: f64 = taps.iter().sum();
+    let pass = |src: &[f64], horizontal: bool| -> Vec<f64> {
+        let mut out = vec![0.0; src.len()];
+        for y in 0..h {
+            for x in 0..w {
+                for c in 0..3 {
+                    let mut acc = 0.0;
+                    for (k, t) in taps.iter().enumerate() {
+                        let d = k as i64 - 2;
+                        let (sx, sy) = if horizontal {
+                            ((x as i64 + d).clamp(0, w as i64 - 1) as usize, y)
+                        } else {
+                            (x, (y as i64 + d).clamp(0, h as i64 - 1) as usize)
+                        };
+                        acc += t * src[(sy * w + sx) * 3 + c];
+                    }
+                    out[(y * w + x) * 3 + c] = acc / sum;
+                }
+            }
+        }
+        out
+    };
+    let f: Vec<f64> = rgb.iter().map(|&v| v as f64).collect();
+    pass(&pass(&f, true), false)
+        .iter()
+        .map(|v| v.round().clamp(0.0, 255.0) as u8)
+        .collect()
 }
 
 /// A file of the public layout written directly (the SDK's writer refuses these):
