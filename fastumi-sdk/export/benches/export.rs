@@ -9,8 +9,10 @@
 //! interleaved, `FASTUMI_BENCH_REPEAT` times (default 3), and prints medians.
 //!
 //! Environment: `FASTUMI_BENCH_DIR` (default: the system temp dir; removed at the end),
-//! `FASTUMI_BENCH_EPISODES` (default 4), `FASTUMI_BENCH_FRAMES` (per episode, default 30),
-//! `FASTUMI_BENCH_JOBS` (export workers, default 2).
+//! `FASTUMI_BENCH_EPISODES` (default 8), `FASTUMI_BENCH_FRAMES` (per episode, default 10),
+//! `FASTUMI_BENCH_JOBS` (export workers, default 2), `FASTUMI_BENCH_QUANTIZERS` (set: also
+//! quantizers 50 and 120 at 224x224). Peak RSS is measured for 1, 2, 4, 8 ... episodes, each
+//! count in its own process.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -162,7 +164,15 @@ fn child(case: &str, dir: &Path, files: &[PathBuf], jobs: usize) -> Result<Strin
             (n, f64::NAN, 0)
         }
         "lerobot-224" => lerobot(files, &out, (224, 224), jobs, q)?,
-        "lerobot-224-1ep" => lerobot(files.get(..1).unwrap_or(&[]), &out, (224, 224), jobs, q)?,
+        c if c.starts_with("rss-") => {
+            // Peak memory against the number of episodes: the first N.
+            let n: usize = c
+                .trim_start_matches("rss-")
+                .parse()
+                .map_err(|_| format!("bad case {c}"))?;
+            let some = files.get(..n).ok_or(format!("{n} episodes needed"))?;
+            lerobot(some, &out, (224, 224), jobs, q)?
+        }
         "lerobot-224-q50" => lerobot(files, &out, (224, 224), jobs, 50)?,
         "lerobot-224-q120" => lerobot(files, &out, (224, 224), jobs, 120)?,
         "lerobot-480p" => lerobot(files, &out, (854, 480), jobs, q)?,
@@ -191,7 +201,7 @@ fn child(case: &str, dir: &Path, files: &[PathBuf], jobs: usize) -> Result<Strin
 }
 
 /// A case: name, seconds per run, peak MB per run, frames, video PSNR (dB), video bytes.
-type CaseRuns = (&'static str, Vec<f64>, Vec<f64>, usize, f64, u64);
+type CaseRuns = (String, Vec<f64>, Vec<f64>, usize, f64, u64);
 
 fn main() {
     let jobs = env_usize("FASTUMI_BENCH_JOBS", 2);
@@ -218,8 +228,8 @@ fn main() {
         .map(PathBuf::from)
         .unwrap_or_else(std::env::temp_dir);
     let repeat = env_usize("FASTUMI_BENCH_REPEAT", 3);
-    let episodes = env_usize("FASTUMI_BENCH_EPISODES", 4);
-    let frames = env_usize("FASTUMI_BENCH_FRAMES", 30);
+    let episodes = env_usize("FASTUMI_BENCH_EPISODES", 8);
+    let frames = env_usize("FASTUMI_BENCH_FRAMES", 10);
     let dir = base.join(format!("fastumi-bench-export-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     if let Err(e) = std::fs::create_dir_all(&dir) {
@@ -242,24 +252,29 @@ fn main() {
             std::process::exit(1);
         }
     };
-    let cases = [
-        "read",
-        "lerobot-224",
-        "lerobot-480p",
-        "lerobot-224-1ep",
-        "lerobot-224-q50",
-        "lerobot-224-q120",
-        "mcap",
-    ];
+    let mut cases: Vec<String> = ["read", "lerobot-224", "lerobot-480p", "mcap"]
+        .map(String::from)
+        .to_vec();
+    if std::env::var_os("FASTUMI_BENCH_QUANTIZERS").is_some() {
+        cases.extend(["lerobot-224-q50", "lerobot-224-q120"].map(String::from));
+    }
+    // Peak RSS for 1, 2, 4, 8, ... episodes, each count in its own process.
+    let mut counts = Vec::new();
+    let mut k = 1;
+    while k <= episodes {
+        counts.push(k);
+        k *= 2;
+    }
+    cases.extend(counts.iter().map(|k| format!("rss-{k}")));
     let mut results: Vec<CaseRuns> = cases
         .iter()
-        .map(|c| (*c, Vec::new(), Vec::new(), 0, f64::NAN, 0))
+        .map(|c| (c.clone(), Vec::new(), Vec::new(), 0, f64::NAN, 0))
         .collect();
     // Interleaved so that load changes hit every case alike.
     for _ in 0..repeat {
         for (case, secs, peaks, n, psnr, bytes) in results.iter_mut() {
             let text = Command::new(&exe)
-                .env("FASTUMI_BENCH_CHILD", *case)
+                .env("FASTUMI_BENCH_CHILD", case.as_str())
                 .env("FASTUMI_BENCH_CHILD_DIR", &dir)
                 .output()
                 .map(|o| String::from_utf8_lossy(&o.stdout).into_owned())
@@ -310,10 +325,13 @@ fn main() {
             .map(|r| median(r.2.clone()))
             .unwrap_or(f64::NAN)
     };
-    println!(
-        "\npeak RSS, 224x224: {:.1} MB for 1 episode, {:.1} MB for {episodes} ({:.2}x)",
-        peak("lerobot-224-1ep"),
-        peak("lerobot-224"),
-        peak("lerobot-224") / peak("lerobot-224-1ep")
-    );
+    let one = peak("rss-1");
+    println!("\npeak RSS, 224x224, {jobs} workers, against the number of episodes:");
+    for k in &counts {
+        let p = peak(&format!("rss-{k}"));
+        println!(
+            "  {k:>3} episodes: {p:>7.1} MB ({:.2}x one episode)",
+            p / one
+        );
+    }
 }
