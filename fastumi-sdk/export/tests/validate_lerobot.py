@@ -102,7 +102,11 @@ for (c, f) in sorted({(e[f"videos/{key}/chunk_index"], e[f"videos/{key}/file_ind
     with av.open(path) as cont:
         st = cont.streams.video[0]
         assert st.codec_context.name in ("av1", "libdav1d", "libaom-av1"), st.codec_context.name
-        frames = [(float(fr.pts * st.time_base), fr.to_ndarray(format="rgb24")) for fr in cont.decode(st)]
+        frames = []
+        for fr in cont.decode(st):
+            # BT.601 (SMPTE 170M = 6) in limited range (MPEG = 1), as the encoder converted.
+            assert (int(fr.colorspace), int(fr.color_range)) == (6, 1), (fr.colorspace, fr.color_range)
+            frames.append((float(fr.pts * st.time_base), fr.to_ndarray(format="rgb24")))
     decoded[(c, f)] = frames
 def psnr(a, b):
     mse = np.mean((a.astype(np.float64) - b.astype(np.float64)) ** 2)

@@ -11,6 +11,17 @@ use super::{EncodedVideo, Sample};
 use crate::error::ExportError;
 use crate::image::Yuv420;
 
+/// The colour signalled in the AV1 sequence header and the mp4's `colr` box: BT.601
+/// (SMPTE 170M) primaries, transfer and matrix, what [`crate::image::rgb_to_yuv420`]
+/// converts with and what FFmpeg assumes when it converts yuv420p back to RGB.
+pub(crate) const COLOUR: ColorDescription = ColorDescription {
+    color_primaries: ColorPrimaries::BT601,
+    transfer_characteristics: TransferCharacteristics::BT601,
+    matrix_coefficients: MatrixCoefficients::BT601,
+};
+/// Limited ("TV", 16..235) range, as [`crate::image::rgb_to_yuv420`] writes it.
+pub(crate) const PIXEL_RANGE: PixelRange = PixelRange::Limited;
+
 /// Encoder settings (what info.json's video block reports).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct VideoSettings {
@@ -61,12 +72,8 @@ impl Av1Encoder {
             time_base: Rational::new(1, settings.fps as u64),
             bit_depth: 8,
             chroma_sampling: ChromaSampling::Cs420,
-            pixel_range: PixelRange::Limited,
-            color_description: Some(ColorDescription {
-                color_primaries: ColorPrimaries::BT601,
-                transfer_characteristics: TransferCharacteristics::BT601,
-                matrix_coefficients: MatrixCoefficients::BT601,
-            }),
+            pixel_range: PIXEL_RANGE,
+            color_description: Some(COLOUR),
             min_key_frame_interval: settings.gop as u64,
             max_key_frame_interval: settings.gop as u64,
             // No frame reordering: each packet is the next shown frame.

@@ -7,12 +7,13 @@ use std::io::{BufWriter, Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
 
 use mp4_atom::{
-    Atom, Av01, Av1c, Co64, Codec, Dinf, Dref, Encode, FourCC, Ftyp, Hdlr, Mdhd, Mdia, Minf, Moov,
-    Mvhd, Stbl, Stco, Stsc, StscEntry, Stsd, Stss, Stsz, StszSamples, Stts, SttsEntry, Tkhd, Trak,
-    Url, Visual, Vmhd,
+    Atom, Av01, Av1c, Co64, Codec, Colr, Dinf, Dref, Encode, FourCC, Ftyp, Hdlr, Mdhd, Mdia, Minf,
+    Moov, Mvhd, Stbl, Stco, Stsc, StscEntry, Stsd, Stss, Stsz, StszSamples, Stts, SttsEntry, Tkhd,
+    Trak, Url, Visual, Vmhd,
 };
 
 use super::EncodedVideo;
+use super::av1::{COLOUR, PIXEL_RANGE};
 use crate::error::ExportError;
 
 /// Writes the samples of consecutive episodes into one `.mp4`.
@@ -194,7 +195,15 @@ impl Mp4Writer {
                                     },
                                     av1c,
                                     btrt: None,
-                                    colr: None,
+                                    // The same colour as the sequence header's.
+                                    colr: Some(Colr::Nclx {
+                                        colour_primaries: COLOUR.color_primaries as u16,
+                                        transfer_characteristics: COLOUR.transfer_characteristics
+                                            as u16,
+                                        matrix_coefficients: COLOUR.matrix_coefficients as u16,
+                                        full_range_flag: PIXEL_RANGE
+                                            == rav1e::prelude::PixelRange::Full,
+                                    }),
                                     pasp: None,
                                     taic: None,
                                 })],
