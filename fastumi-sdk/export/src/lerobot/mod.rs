@@ -7,7 +7,7 @@
 //! | `meta/info.json` | `codebase_version` v3.0, fps, robot_type, features, path templates |
 //! | `meta/stats.json` | per feature: min/max/mean/std/count/q01..q99; images per channel, /255 |
 //! | `meta/tasks.parquet` | `task_index`, `task`, with pandas metadata naming `task` the index |
-//! | `meta/episodes/chunk-000/file-000.parquet` | one row per episode (ranges, video times, stats) |
+//! | `meta/episodes/chunk-CCC/file-FFF.parquet` | one row per episode (ranges, video times, stats), rolled over by size |
 //! | `data/chunk-CCC/file-FFF.parquet` | frames, one row group per episode |
 //! | `videos/<key>/chunk-CCC/file-FFF.mp4` | AV1 yuv420p, episodes one after another |
 //!
@@ -17,7 +17,8 @@
 //! in memory. `timestamp` is `frame_index / fps` exactly, and an episode's
 //! `from_timestamp` is its first frame's index in its mp4 over fps, so LeRobot's 1e-4 s
 //! frame lookup holds for every frame. Data and video files roll over by size as LeRobot's
-//! do. The dataset is written under a temporary name and renamed when complete.
+//! do, and so does `meta/episodes`. The dataset is written under a temporary name and
+//! renamed when complete.
 
 mod prepare;
 mod writer;
