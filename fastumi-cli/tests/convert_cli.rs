@@ -2,8 +2,10 @@
 
 #![allow(clippy::unwrap_used)]
 
+mod common;
+
+use common::fastumi;
 use std::path::{Path, PathBuf};
-use std::process::Command;
 
 use fastumi_sdk::episode::{
     AttrValue, ChannelOrder, Episode, ImageStack, WriteOptions, read_episode, write_episode,
@@ -11,23 +13,7 @@ use fastumi_sdk::episode::{
 use fastumi_sdk::geometry::{Pose, pose_from_xyz_rpy, translation_distance};
 
 fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("fastumi-convert-cli-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
-
-fn fastumi(args: &[&str], cwd: &Path) -> (bool, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_fastumi"))
-        .args(args)
-        .current_dir(cwd)
-        .output()
-        .unwrap();
-    (
-        out.status.success(),
-        String::from_utf8_lossy(&out.stdout).into_owned(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
+    common::scratch("convert-cli", name)
 }
 
 fn episode(path: &Path, n: usize) {

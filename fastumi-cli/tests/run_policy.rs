@@ -4,14 +4,13 @@
 
 #![allow(clippy::unwrap_used)]
 
+mod common;
+
+use common::fastumi;
 use std::path::{Path, PathBuf};
-use std::process::Command;
 
 fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("fastumi-run-cli-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+    common::scratch("run-cli", name)
 }
 
 /// Real-time runs on a CI machine shared with other builds: a cycle may start tens of ms
@@ -20,19 +19,6 @@ fn relaxed_loop(dir: &Path) -> String {
     let p = dir.join("execution.toml");
     std::fs::write(&p, "[safety]\ndeadline_tolerance_periods = 250.0\n").unwrap();
     p.display().to_string()
-}
-
-fn fastumi(args: &[&str], cwd: &Path) -> (bool, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_fastumi"))
-        .args(args)
-        .current_dir(cwd)
-        .output()
-        .unwrap();
-    (
-        out.status.success(),
-        String::from_utf8_lossy(&out.stdout).into_owned(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
 }
 
 /// The run's JSON report, checked to have run clean with `min_chunks` chunks at least.
