@@ -90,9 +90,11 @@ impl Tables {
         t
     }
 
+    /// Wrapping arithmetic here and in the loop: the sums are bounded (above), and a debug
+    /// build's overflow checks would otherwise cost a third of the conversion.
     #[inline(always)]
     fn to_u8(&self, v: i32) -> u8 {
-        self.clip[((v >> 16) + CLIP_ZERO) as usize & (CLIP_LEN - 1)]
+        self.clip[(v >> 16).wrapping_add(CLIP_ZERO) as usize & (CLIP_LEN - 1)]
     }
 }
 
@@ -103,16 +105,16 @@ pub fn yuyv_to_bgr_into(yuyv: &[u8], out: &mut [u8], matrix: YuvMatrix) {
     for (q, o) in yuyv.chunks_exact(4).zip(out.chunks_exact_mut(6)) {
         let (u, v) = (q[1] as usize, q[3] as usize);
         let b = t.b_u[u];
-        let g = t.g_u[u] + t.g_v[v];
+        let g = t.g_u[u].wrapping_add(t.g_v[v]);
         let r = t.r_v[v];
         let y0 = t.y[q[0] as usize];
         let y1 = t.y[q[2] as usize];
-        o[0] = t.to_u8(y0 + b);
-        o[1] = t.to_u8(y0 + g);
-        o[2] = t.to_u8(y0 + r);
-        o[3] = t.to_u8(y1 + b);
-        o[4] = t.to_u8(y1 + g);
-        o[5] = t.to_u8(y1 + r);
+        o[0] = t.to_u8(y0.wrapping_add(b));
+        o[1] = t.to_u8(y0.wrapping_add(g));
+        o[2] = t.to_u8(y0.wrapping_add(r));
+        o[3] = t.to_u8(y1.wrapping_add(b));
+        o[4] = t.to_u8(y1.wrapping_add(g));
+        o[5] = t.to_u8(y1.wrapping_add(r));
     }
 }
 

@@ -72,7 +72,7 @@ pub fn mini_stream_seeds() -> Vec<Vec<u8>> {
     let rec = |k: f32| {
         PoseTwist {
             position: [k, 0.5, -0.25],
-            orientation_xyzw: [0.0, 0.0, 0.7071, 0.7071],
+            orientation_xyzw: [0.0, 0.0, 0.6, 0.8],
             linear_velocity: [0.0, 0.1, 0.0],
             angular_velocity: [0.0, 0.0, 0.3],
         }
