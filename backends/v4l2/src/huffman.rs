@@ -164,14 +164,26 @@ pub fn strip_huffman_tables(jpeg: &[u8]) -> Result<Vec<u8>, String> {
         while jpeg.get(i) == Some(&0xff) && jpeg.get(i + 1) == Some(&0xff) {
             i += 1;
         }
-        let m = jpeg[i + 1];
+        // Fill bytes can run up to the scan itself (found by the fuzzer: `ff d8 ff ff da`).
+        if i >= l.sos_at {
+            break;
+        }
+        let byte = |k: usize| {
+            jpeg.get(k)
+                .copied()
+                .ok_or_else(|| format!("cut short at byte {k}"))
+        };
+        let m = byte(i + 1)?;
         let seg_len = if matches!(m, 0x01 | 0xd0..=0xd7) {
             2
         } else {
-            2 + u16::from_be_bytes([jpeg[i + 2], jpeg[i + 3]]) as usize
+            2 + u16::from_be_bytes([byte(i + 2)?, byte(i + 3)?]) as usize
         };
+        let segment = jpeg
+            .get(i..i + seg_len)
+            .ok_or_else(|| format!("segment 0xff{m:02x} at byte {i} runs past the end"))?;
         if m != 0xc4 {
-            out.extend_from_slice(&jpeg[i..i + seg_len]);
+            out.extend_from_slice(segment);
         }
         i += seg_len;
     }

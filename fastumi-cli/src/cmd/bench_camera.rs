@@ -229,7 +229,7 @@ pub fn run(a: Args) -> CmdResult {
         })
     };
     push(
-        "YUYV -> BGR, 1080p, fixed point (target <= 4 ms)",
+        "YUYV -> BGR, 1080p, lookup tables (target <= 4 ms)",
         time_ms(a.iters, || {
             out = conv.to_bgr(&yuyv).unwrap_or_default();
             std::hint::black_box(&out);
