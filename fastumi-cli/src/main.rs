@@ -6,6 +6,7 @@ mod cmd;
 mod output;
 mod registry;
 mod rig_devices;
+mod run_devices;
 
 use std::process::ExitCode;
 

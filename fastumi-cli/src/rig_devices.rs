@@ -39,6 +39,18 @@ pub fn open_recording_devices<K: Clock + Clone + 'static>(
     Ok((tracker, camera))
 }
 
+/// The rig's camera on `clock`: the simulated rig's (built from `sim_cfg`) or the one its
+/// backend names.
+pub fn open_rig_camera<K: Clock + Clone + 'static>(
+    rig: &RigConfig,
+    sim_cfg: &SimRigConfig,
+    clock: &K,
+) -> Result<BoxedCamera, String> {
+    let sim = SimRig::new(sim_cfg, clock.clone()).map_err(|e| e.to_string())?;
+    let latency_s = rig.timing.map_or(0.0, |t| t.camera_latency_s);
+    open_camera(&rig.camera, sim.camera, clock, latency_s)
+}
+
 /// The tracker a section names; `sim` is the simulated rig's.
 fn open_tracker<K: Clock + Clone + 'static>(
     section: &DeviceSection,

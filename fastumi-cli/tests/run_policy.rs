@@ -164,3 +164,103 @@ fn a_missing_model_or_one_with_other_inputs_is_refused_before_anything_moves() {
     // Nothing ran: no report.
     assert!(!out.contains("cycles"), "{out}");
 }
+
+#[test]
+fn a_rig_naming_the_xarm_backend_drives_the_xarm_controller_simulator() {
+    use fastumi_sdk::sim::SimArmConfig;
+    use fastumi_xarm::sim::{XArmSimConfig, XArmSimulator};
+    let model = fastumi_sdk::kinematics::robots::xarm6();
+    let profile = fastumi_sdk::GripperProfile::by_name("xarm-gripper").unwrap();
+    let start = fastumi_policy::session::default_start_joints(&model, &profile).unwrap();
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(1)
+        .enable_all()
+        .build()
+        .unwrap();
+    // The controller simulator on loopback, speaking the xArm wire protocol; the arm
+    // starts at FastUMI's start pose, where the demo policy's goal is 8 cm away.
+    let sim = rt
+        .block_on(XArmSimulator::start(
+            XArmSimConfig {
+                arm: SimArmConfig {
+                    initial_joints: Some(start.clone()),
+                    ..Default::default()
+                },
+                ..XArmSimConfig::any_ports()
+            },
+            model,
+            fastumi_sdk::MonotonicClock::new(),
+        ))
+        .unwrap();
+    let a = sim.addrs();
+    let dir = tmp("xarm");
+    let rig = dir.join("rig.toml");
+    std::fs::write(
+        &rig,
+        format!(
+            "name = \"run-xarm\"\n[camera]\nbackend = \"sim\"\n\
+             [arm]\nbackend = \"xarm\"\n[arm.settings]\nhost = \"127.0.0.1\"\nmodel = \"xarm6\"\n\
+             command_port = {}\nreport_port = {}\nreport_slack_periods = 49.0\n\
+             [gripper]\nbackend = \"xarm-gripper\"\n",
+            a.command.port(),
+            a.real.port()
+        ),
+    )
+    .unwrap();
+    let onnx = dir.join("demo_policy.onnx");
+    std::fs::write(&onnx, fastumi_policy::DEMO_POLICY_ONNX).unwrap();
+    let (ok, out, err) = fastumi(
+        &[
+            "run",
+            "--policy",
+            onnx.to_str().unwrap(),
+            "--rig",
+            rig.to_str().unwrap(),
+            "--duration",
+            "2",
+            "--execution-config",
+            &relaxed_loop(&dir),
+            "--json",
+        ],
+        &dir,
+    );
+    let v = assert_clean_run(ok, &out, &err, 5);
+    assert!(
+        v["report"]["execution"]["gripper_commands"]
+            .as_u64()
+            .unwrap()
+            >= 1,
+        "{v}"
+    );
+    // The simulated controller's own joints moved: the commands went over the wire.
+    let now = sim.arm_probe().positions();
+    let moved = now
+        .iter()
+        .zip(&start)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0, f64::max);
+    assert!(moved > 0.01, "joints {now:?} from {start:?}");
+
+    // A backend `fastumi run` cannot drive is refused by name before anything connects.
+    std::fs::write(
+        &rig,
+        "name = \"run-ur\"\n[camera]\nbackend = \"sim\"\n[arm]\nbackend = \"franka\"\n",
+    )
+    .unwrap();
+    let (ok, _, err) = fastumi(
+        &[
+            "run",
+            "--policy",
+            onnx.to_str().unwrap(),
+            "--rig",
+            rig.to_str().unwrap(),
+        ],
+        &dir,
+    );
+    assert!(!ok);
+    assert!(
+        err.contains("\"franka\"") && err.contains("fastumi run"),
+        "{err}"
+    );
+    drop(rt);
+}

@@ -1,23 +1,28 @@
 //! `fastumi run`: a learned policy (an openpi-protocol server or a local ONNX model) drives
-//! the rig's arm through the execution loop (library: `fastumi_policy::run_on_sim`).
+//! the rig's arm through the execution loop (library: `fastumi_policy::run_policy`); the
+//! devices come from the rig file (`crate::run_devices`), simulated by default.
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::Duration;
 
-use fastumi_policy::session::{RunBounds, default_start_joints};
+use fastumi_policy::session::{
+    RunBounds, default_start_joints, loop_kinematics, run_policy, tcp_kinematics,
+};
 use fastumi_policy::{
     Adapter, ClientOptions, OnnxPolicy, OpenPiClient, OpenPiPolicy, PolicySpec, PolicyStats,
-    RunReport, SimDevices, run_on_sim,
+    RunReport, SimDevices,
 };
 use fastumi_sdk::config::RigConfig;
 use fastumi_sdk::execution::{ExecutionConfig, Policy, ReplaySeries, plot::plot_replay};
 use fastumi_sdk::sim::SimRigConfig;
-use fastumi_sdk::{Clock, MonotonicClock};
+use fastumi_sdk::{Arm, Clock, Gripper, MonotonicClock};
 use serde::Serialize;
 use tokio::sync::watch;
 
 use crate::output::{CmdResult, print_json, print_table};
+use crate::rig_devices::SIM;
+use crate::run_devices::open_run_devices;
 
 /// Arguments of `fastumi run`.
 #[derive(Debug, clap::Args)]
@@ -70,26 +75,6 @@ fn is_server(policy: &str) -> bool {
     policy.starts_with("ws://") || policy.starts_with("wss://")
 }
 
-/// Every device of the rig must be simulated: the real backends are not wired into
-/// `fastumi run` yet (they are in `fastumi sim ...` and the backend crates).
-fn check_rig(rig: &RigConfig) -> Result<(), String> {
-    let sections = [
-        ("arm", rig.arm.as_ref().map(|s| s.backend.as_str())),
-        ("gripper", rig.gripper.as_ref().map(|s| s.backend.as_str())),
-        ("camera", Some(rig.camera.backend.as_str())),
-    ];
-    for (name, backend) in sections {
-        if let Some(b) = backend {
-            if b != "sim" {
-                return Err(format!(
-                    "[{name}] backend {b:?}: `fastumi run` drives simulated devices in this build (use backend = \"sim\")"
-                ));
-            }
-        }
-    }
-    Ok(())
-}
-
 /// Runs the policy and prints the report.
 pub fn run(args: Args) -> CmdResult {
     if !(args.duration.is_finite() && args.duration > 0.0 && args.duration <= 24.0 * 3600.0) {
@@ -99,8 +84,15 @@ pub fn run(args: Args) -> CmdResult {
         Some(p) => RigConfig::load(p)?,
         None => RigConfig::default(),
     };
-    check_rig(&rig)?;
+    crate::run_devices::check_camera(&rig)?;
     let sim = SimRigConfig::from_rig(&rig)?;
+    let real_arm = rig.arm.as_ref().is_some_and(|a| a.backend != SIM);
+    if real_arm && args.start_joints.is_some() {
+        return Err(
+            "--start-joints sets where a simulated arm starts; a real arm starts where it is"
+                .into(),
+        );
+    }
     let model = super::replay::model_by_name(&args.robot)?;
     let profile = super::replay::profile_by_name(&args.gripper)?;
     let server = is_server(&args.policy);
@@ -167,7 +159,7 @@ pub fn run(args: Args) -> CmdResult {
             let policy = OpenPiPolicy::new(client, adapter);
             let stats = policy.stats();
             drive(
-                &devices, policy, stats, &label, config, bounds, stop_tx, args.json,
+                &rig, &sim, &devices, policy, stats, &label, config, bounds, stop_tx, args.json,
             )
             .await
         } else {
@@ -181,7 +173,7 @@ pub fn run(args: Args) -> CmdResult {
             }
             let stats = policy.stats();
             drive(
-                &devices, policy, stats, &label, config, bounds, stop_tx, args.json,
+                &rig, &sim, &devices, policy, stats, &label, config, bounds, stop_tx, args.json,
             )
             .await
         }
@@ -197,8 +189,12 @@ pub fn run(args: Args) -> CmdResult {
         })?;
     } else {
         println!(
-            "\nRan {} on the simulated {} with {}:\n",
-            report.policy, report.robot, report.gripper
+            "\nRan {} on the {} ({}) with {} ({}):\n",
+            report.policy,
+            report.robot,
+            backend_label(rig.arm.as_ref()),
+            report.gripper,
+            backend_label(rig.gripper.as_ref())
         );
         print_report(&report);
         for p in &plots {
@@ -212,9 +208,18 @@ pub fn run(args: Args) -> CmdResult {
     })
 }
 
+fn backend_label(section: Option<&fastumi_sdk::config::DeviceSection>) -> String {
+    match section.map_or(SIM, |s| s.backend.as_str()) {
+        SIM => "simulated".into(),
+        b => format!("backend {b}"),
+    }
+}
+
 #[allow(clippy::too_many_arguments)]
 /// The run, with Ctrl-C raising the stop signal and a progress line every second.
 async fn drive<P: Policy + 'static>(
+    rig: &RigConfig,
+    sim_rig: &SimRigConfig,
     devices: &SimDevices,
     policy: P,
     stats: PolicyStats,
@@ -256,7 +261,34 @@ async fn drive<P: Policy + 'static>(
             }
         })
     };
-    let r = run_on_sim(devices, policy, &stats, label, clock, config, bounds).await;
+    let r = async {
+        let mut d = open_run_devices(rig, sim_rig, devices, devices.camera.is_some(), &clock)
+            .await
+            .map_err(|e| fastumi_sdk::Error::config("rig", e))?;
+        if !quiet {
+            eprintln!(
+                "devices: arm {}, gripper {}, camera {}",
+                d.backends[0], d.backends[1], d.backends[2]
+            );
+        }
+        let model = d.arm.model()?;
+        let profile = d.gripper.profile()?;
+        let kin = loop_kinematics(tcp_kinematics(&model, &profile)?);
+        run_policy(
+            &mut d.arm,
+            &mut d.gripper,
+            d.camera,
+            policy,
+            &stats,
+            label,
+            &clock,
+            kin,
+            config,
+            bounds,
+        )
+        .await
+    }
+    .await;
     progress.abort();
     ctrl_c.abort();
     r
