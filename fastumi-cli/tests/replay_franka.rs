@@ -6,8 +6,9 @@
 
 #![allow(clippy::unwrap_used)]
 
+mod common;
+
 use std::path::{Path, PathBuf};
-use std::process::Command;
 
 use fastumi_franka::sim::{FrankaSim, FrankaSimOptions, python_or_skip};
 use fastumi_sdk::episode::{
@@ -17,25 +18,12 @@ use fastumi_sdk::geometry::Pose;
 use fastumi_sdk::sim::{Scenario, ScenarioConfig};
 
 fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!(
-        "fastumi-replay-franka-{}-{name}",
-        std::process::id()
-    ));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+    common::scratch("replay-franka", name)
 }
 
+/// `fastumi ARGS` in the test's own working directory.
 fn fastumi(args: &[&str]) -> (bool, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_fastumi"))
-        .args(args)
-        .output()
-        .unwrap();
-    (
-        out.status.success(),
-        String::from_utf8_lossy(&out.stdout).into_owned(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
+    common::fastumi(args, Path::new("."))
 }
 
 /// A raw recording of the simulated scenario at 20 Hz, as the recorder writes it.

@@ -59,23 +59,36 @@ fn gripper_for(
 }
 
 fn peak_ratios(log: &[(u64, [f64; 7])], model: &fastumi_sdk::ArmModel) -> [f64; 3] {
+    // Finite differences assume uniform steps: acceleration needs two consecutive 1 ms
+    // windows, jerk three. Across a skipped robot cycle the chain restarts (velocity over the
+    // gap is still checked, as an average); an acceleration that does not exist yet is not
+    // taken as zero, which made every restart look like a jerk of a / 1 ms.
     let mut worst = [0.0f64; 3];
-    let mut prev: Option<([f64; 7], [f64; 7])> = None;
+    let mut prev: Option<([f64; 7], Option<[f64; 7]>)> = None;
     for w in log.windows(2) {
-        let dt = (w[1].0.saturating_sub(w[0].0)).max(1) as f64 * 1e-3;
+        let dt_ms = w[1].0.saturating_sub(w[0].0);
+        let dt = dt_ms.max(1) as f64 * 1e-3;
         let mut v = [0.0; 7];
-        let mut a = [0.0; 7];
-        for j in 0..7 {
-            let l = model.limits[j];
-            v[j] = (w[1].1[j] - w[0].1[j]) / dt;
-            worst[0] = worst[0].max(v[j].abs() / l.velocity);
-            if let Some((vp, ap)) = prev {
+        for (j, vj) in v.iter_mut().enumerate() {
+            *vj = (w[1].1[j] - w[0].1[j]) / dt;
+            worst[0] = worst[0].max(vj.abs() / model.limits[j].velocity);
+        }
+        let mut acc = None;
+        if dt_ms == 1
+            && let Some((vp, ap)) = prev
+        {
+            let mut a = [0.0; 7];
+            for j in 0..7 {
+                let l = model.limits[j];
                 a[j] = (v[j] - vp[j]) / dt;
                 worst[1] = worst[1].max(a[j].abs() / l.acceleration);
-                worst[2] = worst[2].max(((a[j] - ap[j]) / dt).abs() / l.jerk);
+                if let Some(ap) = ap {
+                    worst[2] = worst[2].max(((a[j] - ap[j]) / dt).abs() / l.jerk);
+                }
             }
+            acc = Some(a);
         }
-        prev = (w[1].0 - w[0].0 == 1).then_some((v, a));
+        prev = (dt_ms == 1).then_some((v, acc));
     }
     worst
 }
@@ -258,4 +271,45 @@ pub fn run(
     } else {
         ExitCode::FAILURE
     })
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use super::*;
+
+    /// Joint 0 at constant acceleration `a` (rad/s²), one command per ms, with the robot
+    /// cycle at `skip` missing; from `flip` on the acceleration is `-a`.
+    fn log(a: f64, skip: u64, flip: u64) -> Vec<(u64, [f64; 7])> {
+        let mut q = [0.0; 7];
+        let (mut v, mut out) = (0.0, Vec::new());
+        for t in 0..60u64 {
+            let acc = if t >= flip { -a } else { a };
+            v += acc * 1e-3;
+            q[0] += v * 1e-3;
+            if t != skip {
+                out.push((t, q));
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn a_skipped_robot_cycle_is_no_jerk_and_a_real_jerk_is_caught() {
+        let model = super::super::replay::model_by_name("fr3").unwrap();
+        let a = 0.5 * model.limits[0].acceleration;
+        let smooth = peak_ratios(&log(a, 30, u64::MAX), &model);
+        assert!((smooth[1] - 0.5).abs() < 0.01, "{smooth:?}");
+        assert!(
+            smooth[2] < 0.01,
+            "a skipped cycle read as a jerk: {smooth:?}"
+        );
+        // Reversing the acceleration within one ms is a jerk of 2a / 1 ms.
+        let jerky = peak_ratios(&log(a, 30, 45), &model);
+        let want = 2.0 * a / 1e-3 / model.limits[0].jerk;
+        assert!(
+            (jerky[2] - want).abs() < 0.01 * want,
+            "{jerky:?}, want {want}"
+        );
+    }
 }
