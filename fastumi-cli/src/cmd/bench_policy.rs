@@ -104,9 +104,14 @@ pub fn run(a: Args) -> CmdResult {
             ],
             &rows,
         );
-        if let Some(c) = r.control_loop.get(1) {
+        for (c, how) in r
+            .control_loop
+            .iter()
+            .skip(1)
+            .zip(["sleeping between cycles", "spinning between cycles"])
+        {
             println!(
-                "\ntarget: cycle compute p99 <= 100 us while the ACT-sized model infers: {} ({:.1} us)",
+                "\ntarget: cycle compute p99 <= 100 us while the ACT-sized model infers, {how}: {} ({:.1} us)",
                 if c.compute_us.p99 <= 100.0 {
                     "met"
                 } else {

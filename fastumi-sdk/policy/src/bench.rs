@@ -228,10 +228,13 @@ pub fn run_policy_bench(cfg: &PolicyBenchConfig) -> Result<PolicyBenchReport> {
         .map_err(|e| PolicyError::Inference(format!("runtime: {e}")))?;
     let round_trip = rt.block_on(round_trips(cfg.round_trips, &mut act_adapter, &obs))?;
     let ratio = round_trip[0].ms.p50 / round_trip[1].ms.p50.max(1e-9);
+    // The loop runs in `block_on`, on this thread, as in `fastumi run`; the policy's task
+    // on the runtime's workers, its inference on its own thread.
     let control_loop = if cfg.loop_seconds > 0.0 {
         vec![
-            rt.block_on(loop_case(cfg.loop_seconds, None))?,
-            rt.block_on(loop_case(cfg.loop_seconds, Some(act.clone())))?,
+            rt.block_on(loop_case(cfg.loop_seconds, None, false))?,
+            rt.block_on(loop_case(cfg.loop_seconds, Some(act.clone()), false))?,
+            rt.block_on(loop_case(cfg.loop_seconds, Some(act.clone()), true))?,
         ]
     } else {
         Vec::new()
@@ -371,7 +374,9 @@ impl Policy for Loaded {
     }
 }
 
-async fn loop_case(seconds: f64, heavy: Option<Arc<OnnxModel>>) -> Result<LoopCase> {
+/// `spin`: the loop busy-waits its whole period (`ExecutionConfig::spin_wait_s`) instead of
+/// sleeping between cycles.
+async fn loop_case(seconds: f64, heavy: Option<Arc<OnnxModel>>, spin: bool) -> Result<LoopCase> {
     let model = robots::xarm6();
     let profile = GripperProfile::by_name("xarm-gripper")?;
     let mut spec = PolicySpec::onnx_default();
@@ -385,10 +390,10 @@ async fn loop_case(seconds: f64, heavy: Option<Arc<OnnxModel>>) -> Result<LoopCa
     let inner = OnnxPolicy::new(demo, adapter);
     let stats = inner.stats();
     let count = Arc::new(std::sync::atomic::AtomicUsize::new(0));
-    let name = if heavy.is_some() {
-        "demo policy + ACT-sized inference beside the loop"
-    } else {
-        "demo policy alone (baseline)"
+    let name = match (heavy.is_some(), spin) {
+        (false, _) => "demo policy alone (baseline)",
+        (true, false) => "demo policy + ACT-sized inference beside the loop",
+        (true, true) => "demo policy + ACT-sized inference, loop spinning between cycles",
     };
     let policy = Loaded {
         inner,
@@ -418,6 +423,9 @@ async fn loop_case(seconds: f64, heavy: Option<Arc<OnnxModel>>) -> Result<LoopCa
     config.safety.policy_stall_timeout_s = 10.0;
     // Lateness is measured and reported here, not a reason to stop the measurement.
     config.safety.deadline_tolerance_periods = 1000.0;
+    if spin {
+        config.spin_wait_s = robots::control_period_s(&devices.model.name);
+    }
     let (report, _) = run_on_sim(
         &devices,
         policy,

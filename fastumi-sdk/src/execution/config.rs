@@ -140,6 +140,15 @@ pub struct ExecutionConfig {
     pub record_trace: bool,
     /// How a late chunk enters the motion.
     pub chunk_entry: ChunkEntryConfig,
+    /// Busy-wait this long (s) before each cycle's deadline instead of sleeping, at most 1 s.
+    /// A loop thread that sleeps between cycles comes back to cold caches: on a 2-core VM a
+    /// cycle's compute took 7x its hot time after a 4 ms sleep (`docs/execution.md`). Set it
+    /// to the control period to keep the loop's core busy and its caches warm, on a machine
+    /// that can give the loop a core of its own. On a multi-thread Tokio runtime the other
+    /// tasks run on the other workers meanwhile; on a current-thread one they run once per
+    /// cycle, when the loop yields before it spins. It spins host time, so it has no use on
+    /// a simulated clock. 0 (the default): sleep.
+    pub spin_wait_s: f64,
     /// The safety checks.
     pub safety: SafetyConfig,
 }
@@ -158,6 +167,7 @@ impl Default for ExecutionConfig {
             settle_timeout_s: 5.0,
             record_trace: false,
             chunk_entry: ChunkEntryConfig::default(),
+            spin_wait_s: 0.0,
             safety: SafetyConfig::default(),
         }
     }
@@ -202,6 +212,7 @@ impl ExecutionConfig {
             ("chunk_entry.threshold_rad", self.chunk_entry.threshold_rad),
             ("chunk_entry.max_gap_m", self.chunk_entry.max_gap_m),
             ("chunk_entry.max_gap_rad", self.chunk_entry.max_gap_rad),
+            ("spin_wait_s", self.spin_wait_s),
         ];
         for (name, v) in non_negative {
             if !(v.is_finite() && v >= 0.0) {
@@ -210,6 +221,12 @@ impl ExecutionConfig {
                     format!("{name} = {v} must be >= 0"),
                 ));
             }
+        }
+        if self.spin_wait_s > 1.0 {
+            return Err(Error::config(
+                "execution config",
+                format!("spin_wait_s = {} must not exceed 1 s", self.spin_wait_s),
+            ));
         }
         if self.limit_fraction > 1.0 {
             return Err(Error::config(

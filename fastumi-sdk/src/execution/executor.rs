@@ -180,6 +180,26 @@ impl Entry {
     }
 }
 
+/// Waits for a cycle's deadline: sleeps, and with `spin_s > 0` sleeps only until `spin_s`
+/// before it, lets the tasks queued on this worker run, then busy-waits on host time (see
+/// `ExecutionConfig::spin_wait_s`). The final `sleep_until` returns at once on a real-time
+/// clock; on a simulated one it keeps the cycle on the clock's own time line.
+async fn wait_until<Ck: Clock>(clock: &Ck, deadline: Timestamp, spin_s: f64) {
+    if spin_s > 0.0 {
+        let spin = Duration::from_secs_f64(spin_s);
+        let now = clock.now();
+        if deadline.saturating_since(now) > spin {
+            clock.sleep_until(deadline - spin).await;
+        }
+        tokio::task::yield_now().await;
+        let until = Instant::now() + deadline.saturating_since(clock.now());
+        while Instant::now() < until {
+            std::hint::spin_loop();
+        }
+    }
+    clock.sleep_until(deadline).await;
+}
+
 fn arm_fault(op: &'static str) -> impl Fn(Error) -> ExecutionFault {
     move |e| ExecutionFault::Arm {
         op,
@@ -486,7 +506,7 @@ impl<K: TcpKinematics> Executor<K> {
         };
         loop {
             let deadline = t0 + Duration::from_nanos((period.as_nanos() as u64).saturating_mul(k));
-            clock.sleep_until(deadline).await;
+            wait_until(clock, deadline, cfg.spin_wait_s).await;
             let now = clock.now();
             let late_s = now.secs_since(deadline);
             let tolerance_s = cfg.safety.deadline_tolerance_periods * dt;
@@ -571,25 +591,6 @@ impl<K: TcpKinematics> Executor<K> {
                         }
                     }
                 }
-                if cfg.record_trace {
-                    // What the demonstration asks for now (the control target is ahead).
-                    let here = cycle.scheduler.target_at(now);
-                    cycle.desired_tcp = None;
-                    cycle.compensated_tcp = None;
-                    cycle.trace_width = None;
-                    if let Some(Blended {
-                        target: ResolvedTarget::Tcp(p),
-                        gripper_width_m,
-                        ..
-                    }) = here
-                    {
-                        let w = self.compensation_width(cycle, gripper_width_m);
-                        cycle.desired_tcp = Some(p);
-                        cycle.compensated_tcp = Some(compensate(&p, w, &cycle.profile));
-                        // The width that belongs to this pose, not the look-ahead target's.
-                        cycle.trace_width = Some(gripper_width_m);
-                    }
-                }
             }
             let outcome = cycle
                 .smoother
@@ -608,6 +609,26 @@ impl<K: TcpKinematics> Executor<K> {
                 .map_err(arm_fault("servo_joints"))?;
             self.report.cycles += 1;
             self.report.duration_s = now.secs_since(t0);
+            if cfg.record_trace && !approaching {
+                // What the demonstration asks for now (the control target is ahead), for the
+                // trace: worked out after the command went out, not before it.
+                let here = cycle.scheduler.target_at(now);
+                cycle.desired_tcp = None;
+                cycle.compensated_tcp = None;
+                cycle.trace_width = None;
+                if let Some(Blended {
+                    target: ResolvedTarget::Tcp(p),
+                    gripper_width_m,
+                    ..
+                }) = here
+                {
+                    let w = self.compensation_width(cycle, gripper_width_m);
+                    cycle.desired_tcp = Some(p);
+                    cycle.compensated_tcp = Some(compensate(&p, w, &cycle.profile));
+                    // The width that belongs to this pose, not the look-ahead target's.
+                    cycle.trace_width = Some(gripper_width_m);
+                }
+            }
             if cfg.record_trace {
                 self.report.trace.push(CycleRecord {
                     at: now,

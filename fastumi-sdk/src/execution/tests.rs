@@ -1023,3 +1023,52 @@ fn a_replay_stopped_by_a_fault_still_reports_its_figures_and_names_the_fault() {
         assert!(j.jerk[0] <= j.jerk[1] * (1.0 + 1e-6), "{j:?}");
     }
 }
+
+#[test]
+fn spinning_before_each_deadline_keeps_the_cycles_on_the_clock() {
+    let spin = ExecutionConfig {
+        spin_wait_s: 0.0002,
+        ..config()
+    };
+    let plain = run_sim(
+        CartesianKin::default(),
+        config(),
+        |c| tcp_path_policy(c, no_delay),
+        |_, _| {},
+    );
+    let spun = run_sim(
+        CartesianKin::default(),
+        spin,
+        |c| tcp_path_policy(c, no_delay),
+        |_, _| {},
+    );
+    let (a, b) = (plain.result.unwrap(), spun.result.unwrap());
+    assert!(b.fault.is_none(), "{:?}", b.fault);
+    assert_eq!(b.late_cycles, 0);
+    // The same cycles on the same (simulated) deadlines: spinning changes how the loop
+    // waits, never when a cycle runs or what it commands.
+    assert_eq!(a.cycles, b.cycles);
+    assert_eq!(plain.log.len(), spun.log.len());
+    for ((ta, qa), (tb, qb)) in plain.log.iter().zip(&spun.log) {
+        assert_eq!(ta, tb);
+        assert_eq!(qa, qb);
+    }
+    assert_within_limits(&sim6_model(), &start_joints(), &spun.log, 0.004);
+}
+
+#[test]
+fn a_spin_wait_outside_zero_to_one_second_is_refused() {
+    for bad in [-0.001, f64::NAN, 1.5] {
+        let c = ExecutionConfig {
+            spin_wait_s: bad,
+            ..Default::default()
+        };
+        let e = c.validate().unwrap_err().to_string();
+        assert!(e.contains("spin_wait_s"), "{e}");
+    }
+    let ok = ExecutionConfig {
+        spin_wait_s: 0.004,
+        ..Default::default()
+    };
+    ok.validate().unwrap();
+}
