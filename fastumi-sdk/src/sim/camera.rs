@@ -67,6 +67,13 @@ pub struct SimCameraConfig {
     pub stall_at_s: Option<f64>,
     /// How long `next_frame` waits before reporting a stalled stream (s).
     pub timeout_s: f64,
+    /// The lens and sensor's blur: the sigma (px) of a Gaussian point spread function,
+    /// applied over each pixel's area. The default 0.7 px is about what a good lens and
+    /// sensor deliver (MTF50 near 0.27 cycles/px); 0 draws the scene point-sampled, with hard
+    /// edges no camera records (and that chroma subsampling, e.g. a yuv420p video, cannot
+    /// keep). The table scene and the fisheye circle's edge are drawn with it; the markers
+    /// are area-sampled (their own 4x4 supersampling) with or without it.
+    pub lens_blur_px: f64,
 }
 
 impl Default for SimCameraConfig {
@@ -86,6 +93,7 @@ impl Default for SimCameraConfig {
             drop_every: None,
             stall_at_s: None,
             timeout_s: 0.5,
+            lens_blur_px: 0.7,
         }
     }
 }
@@ -166,6 +174,8 @@ pub struct SimCamera<C> {
     margin: usize,
     /// Visible span `[x0, x1)` of each row inside the fisheye circle.
     spans: Vec<(usize, usize)>,
+    /// The pixels on the circle's blurred edge, outside the spans: `(x, y, coverage / 256)`.
+    edge: Vec<(u32, u32, u16)>,
     started_at: Option<Timestamp>,
     next_index: u64,
     /// Set by [`Self::stall_switch`]'s holder: the stream goes silent at once, as with
@@ -194,6 +204,12 @@ impl<C: Clock> SimCamera<C> {
                     "size {}x{}: need an even width >= 64 and height >= 36",
                     config.width, config.height
                 ),
+            ));
+        }
+        if !(config.lens_blur_px.is_finite() && (0.0..=20.0).contains(&config.lens_blur_px)) {
+            return Err(Error::config(
+                "sim camera",
+                format!("lens_blur_px = {}: need 0..=20 px", config.lens_blur_px),
             ));
         }
         if !(config.rate_hz.is_finite() && config.rate_hz > 0.0) {
@@ -232,14 +248,41 @@ impl<C: Clock> SimCamera<C> {
         let margin = ((w / 16) & !1).max(2);
         let tex_w = w + 2 * margin;
         let tex_h = h + 2 * margin;
-        let texture = render_texture(tex_w, tex_h, config.format, config.seed);
+        let edge_of = Edge::new(config.lens_blur_px);
+        let texture = render_texture(tex_w, tex_h, config.format, config.seed, &edge_of);
         let (cx, cy, radius) = (w as f64 / 2.0, h as f64 / 2.0, 0.47 * w as f64);
+        let mut edge = Vec::new();
         let spans = (0..h)
             .map(|y| {
                 let dy = y as f64 + 0.5 - cy;
                 let half = (radius * radius - dy * dy).max(0.0).sqrt();
-                let x0 = ((cx - half).max(0.0) as usize) & !1;
-                let x1 = (((cx + half).min(w as f64)) as usize).max(x0) & !1;
+                if edge_of.sharp() {
+                    let x0 = ((cx - half).max(0.0) as usize) & !1;
+                    let x1 = (((cx + half).min(w as f64)) as usize).max(x0) & !1;
+                    return (x0, x1);
+                }
+                // Fully covered pixels are copied in even-aligned runs (YUYV pairs); the
+                // rest of the blurred rim is blended pixel by pixel.
+                let reach = edge_of.reach();
+                let inner = (radius - reach).max(0.0);
+                let inner_half = (inner * inner - dy * dy).max(0.0).sqrt();
+                let (mut x0, mut x1) = (0, 0);
+                if inner_half > 0.0 {
+                    x0 = (((cx - inner_half).max(0.0).ceil() as usize) + 1) & !1;
+                    x1 = ((((cx + inner_half).min(w as f64)).floor() as usize) & !1).max(x0);
+                }
+                let outer = radius + reach;
+                let outer_half = (outer * outer - dy * dy).max(0.0).sqrt();
+                let lo = (cx - outer_half).floor().max(0.0) as usize;
+                let hi = ((cx + outer_half).ceil() as usize).min(w);
+                for x in (lo..hi).filter(|x| !(x0..x1).contains(x)) {
+                    let dx = x as f64 + 0.5 - cx;
+                    let a = edge_of.coverage(radius - (dx * dx + dy * dy).sqrt());
+                    let a = (a * 256.0).round() as u16;
+                    if a > 0 {
+                        edge.push((x as u32, y as u32, a));
+                    }
+                }
                 (x0, x1)
             })
             .collect();
@@ -249,6 +292,7 @@ impl<C: Clock> SimCamera<C> {
             tex_w,
             margin,
             spans,
+            edge,
             config,
             scenario,
             clock,
@@ -338,6 +382,21 @@ impl<C: Clock> SimCamera<C> {
             let n = (x1 - x0) * bpp;
             buf[dst..dst + n].copy_from_slice(&self.texture[src..src + n]);
         }
+        let yuyv = c.format == PixelFormat::Yuyv;
+        for &(x, y, a) in &self.edge {
+            let (x, y, a) = (x as usize, y as usize, a as u32);
+            let src = ((y + oy) * self.tex_w + x + ox) * bpp;
+            let dst = (y * w + x) * bpp;
+            for b in 0..bpp {
+                let v = self.texture[src + b] as u32;
+                buf[dst + b] = if yuyv && b == 1 {
+                    // Chroma fades to neutral, as the picture fades to black.
+                    ((128 * (256 - a) + v * a) / 256) as u8
+                } else {
+                    ((v * a) / 256) as u8
+                };
+            }
+        }
         if let (Some(m), Some(((mx, my), side, angle))) =
             (&c.world_marker, self.world_marker_view(t_s))
         {
@@ -377,8 +436,73 @@ impl<C: Clock> SimCamera<C> {
     }
 }
 
-/// A deterministic table-top texture: a wood-like base, a checkered mat and a few objects.
-fn render_texture(w: usize, h: usize, format: PixelFormat, seed: u64) -> Vec<u8> {
+/// How an edge in the scene looks in a pixel: the fraction of the pixel a shape covers, as
+/// a function of the signed distance (px) from the pixel centre to the shape's edge
+/// (positive inside), for a straight edge seen through a Gaussian PSF over the pixel's area.
+#[derive(Debug, Clone, Copy)]
+struct Edge {
+    /// The PSF and pixel aperture together (sigma, px); 0: point sampling.
+    sigma: f64,
+}
+
+impl Edge {
+    fn new(lens_blur_px: f64) -> Edge {
+        Edge {
+            sigma: if lens_blur_px > 0.0 {
+                // A 1 px box has the variance 1/12 px^2.
+                (lens_blur_px * lens_blur_px + 1.0 / 12.0).sqrt()
+            } else {
+                0.0
+            },
+        }
+    }
+
+    fn sharp(&self) -> bool {
+        self.sigma == 0.0
+    }
+
+    /// Beyond this distance from an edge a pixel is (to 1e-4) fully in or out.
+    fn reach(&self) -> f64 {
+        4.0 * self.sigma
+    }
+
+    fn coverage(&self, d: f64) -> f64 {
+        if self.sharp() {
+            return if d > 0.0 { 1.0 } else { 0.0 };
+        }
+        if d >= self.reach() {
+            1.0
+        } else if d <= -self.reach() {
+            0.0
+        } else {
+            0.5 * (1.0 + erf(d / (self.sigma * std::f64::consts::SQRT_2)))
+        }
+    }
+
+    /// A square wave of period `2 * cell` over `t`: +1 in even cells, -1 in odd ones, its
+    /// steps blurred like an edge.
+    fn square_wave(&self, t: f64, cell: f64) -> f64 {
+        let k = (t / cell).floor();
+        let sign = if k.rem_euclid(2.0) == 0.0 { 1.0 } else { -1.0 };
+        let e = t - k * cell;
+        sign * (2.0 * self.coverage(e.min(cell - e)) - 1.0)
+    }
+}
+
+/// The error function (Abramowitz and Stegun 7.1.26, |error| < 1.5e-7).
+fn erf(x: f64) -> f64 {
+    let t = 1.0 / (1.0 + 0.327_591_1 * x.abs());
+    let poly = t
+        * (0.254_829_592
+            + t * (-0.284_496_736
+                + t * (1.421_413_741 + t * (-1.453_152_027 + t * 1.061_405_429))));
+    let y = 1.0 - poly * (-x * x).exp();
+    if x < 0.0 { -y } else { y }
+}
+
+/// A deterministic table-top texture: a wood-like base, a checkered mat and a few objects,
+/// their edges drawn as `edge` says.
+fn render_texture(w: usize, h: usize, format: PixelFormat, seed: u64, edge: &Edge) -> Vec<u8> {
     let mut rng = SimRng::new(seed, 0x7465_7874);
     // Coarse value noise on a 32 px grid, interpolated bilinearly.
     let cell = 32usize;
@@ -418,13 +542,42 @@ fn render_texture(w: usize, h: usize, format: PixelFormat, seed: u64) -> Vec<u8>
                 + g(ix, iy + 1) * (1.0 - fx) * fy
                 + g(ix + 1, iy + 1) * fx * fy;
             let mut rgb = [110.0 + 60.0 * n, 80.0 + 40.0 * n, 50.0 + 25.0 * n];
-            if y > h / 2 && ((x / check) + (y / check)) % 2 == 0 {
-                rgb = [rgb[0] * 0.6, rgb[1] * 0.7, rgb[2] * 0.8];
-            }
-            for &(ox, oy, r, color) in &objects {
-                let (dx, dy) = (x as f64 - ox, y as f64 - oy);
-                if dx * dx + dy * dy < r * r {
-                    rgb = [color[0] as f64, color[1] as f64, color[2] as f64];
+            if edge.sharp() {
+                if y > h / 2 && ((x / check) + (y / check)) % 2 == 0 {
+                    rgb = [rgb[0] * 0.6, rgb[1] * 0.7, rgb[2] * 0.8];
+                }
+                for &(ox, oy, r, color) in &objects {
+                    let (dx, dy) = (x as f64 - ox, y as f64 - oy);
+                    if dx * dx + dy * dy < r * r {
+                        rgb = [color[0] as f64, color[1] as f64, color[2] as f64];
+                    }
+                }
+            } else {
+                // The same scene, each edge blurred: the mat on the lower half (its top edge
+                // between rows h/2 and h/2 + 1), a checker of even cells...
+                let (xc, yc) = (x as f64 + 0.5, y as f64 + 0.5);
+                let lower = edge.coverage(yc - (h / 2 + 1) as f64);
+                if lower > 0.0 {
+                    let c = check as f64;
+                    let even = 0.5 * (1.0 + edge.square_wave(xc, c) * edge.square_wave(yc, c));
+                    let k = lower * even;
+                    rgb = [
+                        rgb[0] * (1.0 - 0.4 * k),
+                        rgb[1] * (1.0 - 0.3 * k),
+                        rgb[2] * (1.0 - 0.2 * k),
+                    ];
+                }
+                // ...and the objects, discs over it.
+                for &(ox, oy, r, color) in &objects {
+                    let (dx, dy) = (x as f64 - ox, y as f64 - oy);
+                    let d2 = dx * dx + dy * dy;
+                    let reach = r + edge.reach();
+                    if d2 < reach * reach {
+                        let a = edge.coverage(r - d2.sqrt());
+                        for (v, c) in rgb.iter_mut().zip(color) {
+                            *v += (c as f64 - *v) * a;
+                        }
+                    }
                 }
             }
             let [r, g_, b] = rgb.map(|v| v.clamp(0.0, 255.0) as u8);
@@ -552,16 +705,27 @@ fn draw_marker(
                 }
                 (white, inside)
             };
-            // Blend with what is underneath on the pad's edge.
-            let under = match format {
-                PixelFormat::Bgr8 | PixelFormat::Rgb8 => buf[(y * w + x) * 3],
-                PixelFormat::Gray8 => buf[y * w + x],
-                PixelFormat::Yuyv => buf[(y * w + x) * 2],
-                PixelFormat::Mjpeg => 0,
-            } as u32;
             let marker_value = (245 * white + 10 * (inside - white)) / inside;
-            let v = (marker_value * inside + under * (full - inside)) / full;
-            put_gray(buf, w, x, y, format, v as u8);
+            if inside == full {
+                put_gray(buf, w, x, y, format, marker_value as u8);
+                continue;
+            }
+            // Blend with what is underneath on the pad's edge, channel by channel (YUYV
+            // chroma towards neutral), so the scene's colour fades into the white pad.
+            let (i, n) = match format {
+                PixelFormat::Bgr8 | PixelFormat::Rgb8 => ((y * w + x) * 3, 3),
+                PixelFormat::Gray8 => (y * w + x, 1),
+                PixelFormat::Yuyv => ((y * w + x) * 2, 2),
+                PixelFormat::Mjpeg => continue,
+            };
+            for (k, v) in buf[i..i + n].iter_mut().enumerate() {
+                let m = if format == PixelFormat::Yuyv && k == 1 {
+                    128
+                } else {
+                    marker_value
+                };
+                *v = ((m * inside + *v as u32 * (full - inside)) / full) as u8;
+            }
         }
     }
 }

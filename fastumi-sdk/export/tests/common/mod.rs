@@ -27,15 +27,12 @@ pub const H: u32 = 168;
 pub const RATE_HZ: f64 = 20.0;
 
 /// An episode recorded from the simulated scenario and camera (`n` steps at 20 Hz from
-/// `t0`), with a gripper track unless `width` is false.
+/// `t0`), with a gripper track unless `width` is false. The frames are the simulated
+/// camera's own, as `fastumi record` stores them (its default lens blur included).
 pub fn sim_episode(path: &Path, n: usize, t0: f64, width: bool) -> Episode {
-    // Rendered at 4x and box-filtered down (the sensor's pixel aperture), then blurred by a
-    // lens-like point spread function (`lens_blur`): the simulator draws hard edges that no
-    // camera records. On the sharp frames yuv420p alone (no codec) caps RGB PSNR at 33.6 dB.
-    const S: u32 = 4;
     let config = SimCameraConfig {
-        width: W * S,
-        height: H * S,
+        width: W,
+        height: H,
         ..SimCameraConfig::default()
     };
     let scenario = Arc::new(Scenario::new(ScenarioConfig::default()));
@@ -43,25 +40,7 @@ pub fn sim_episode(path: &Path, n: usize, t0: f64, width: bool) -> Episode {
     let mut images = ImageStack::new(W, H, ChannelOrder::Bgr);
     let times: Vec<f64> = (0..n).map(|i| t0 + i as f64 / RATE_HZ).collect();
     for &t in &times {
-        let big = cam.render(t);
-        let (bw, s) = ((W * S) as usize, S as usize);
-        let mut small = vec![0u8; (W * H * 3) as usize];
-        for y in 0..H as usize {
-            for x in 0..W as usize {
-                for c in 0..3 {
-                    let mut sum = 0u32;
-                    for dy in 0..s {
-                        for dx in 0..s {
-                            sum += big[((y * s + dy) * bw + x * s + dx) * 3 + c] as u32;
-                        }
-                    }
-                    small[(y * W as usize + x) * 3 + c] = (sum / (s * s) as u32) as u8;
-                }
-            }
-        }
-        images
-            .push(&lens_blur(&small, W as usize, H as usize))
-            .unwrap();
+        images.push(&cam.render(t)).unwrap();
     }
     let poses: Vec<_> = times.iter().map(|&t| scenario.pose_at(t)).collect();
     let rel: Vec<f64> = times.iter().map(|t| t - t0).collect();
@@ -84,43 +63,6 @@ pub fn sim_episode(path: &Path, n: usize, t0: f64, width: bool) -> Episode {
     )
     .unwrap();
     ep
-}
-
-/// A Gaussian point spread function of sigma 0.7 px over an interleaved RGB frame
-/// (separable, 5 taps, edges clamped): about what a good lens and sensor deliver (MTF50
-/// near 0.27 cycles/px). With it yuv420p alone keeps RGB PSNR at 38 dB on these frames.
-pub fn lens_blur(rgb: &[u8], w: usize, h: usize) -> Vec<u8> {
-    const SIGMA: f64 = 0.7;
-    let taps: Vec<f64> = (-2i32..=2)
-        .map(|d| (-(d * d) as f64 / (2.0 * SIGMA * SIGMA)).exp())
-        .collect();
-    let sum: f64 = taps.iter().sum();
-    let pass = |src: &[f64], horizontal: bool| -> Vec<f64> {
-        let mut out = vec![0.0; src.len()];
-        for y in 0..h {
-            for x in 0..w {
-                for c in 0..3 {
-                    let mut acc = 0.0;
-                    for (k, t) in taps.iter().enumerate() {
-                        let d = k as i64 - 2;
-                        let (sx, sy) = if horizontal {
-                            ((x as i64 + d).clamp(0, w as i64 - 1) as usize, y)
-                        } else {
-                            (x, (y as i64 + d).clamp(0, h as i64 - 1) as usize)
-                        };
-                        acc += t * src[(sy * w + sx) * 3 + c];
-                    }
-                    out[(y * w + x) * 3 + c] = acc / sum;
-                }
-            }
-        }
-        out
-    };
-    let f: Vec<f64> = rgb.iter().map(|&v| v as f64).collect();
-    pass(&pass(&f, true), false)
-        .iter()
-        .map(|v| v.round().clamp(0.0, 255.0) as u8)
-        .collect()
 }
 
 /// A file of the public layout written directly (the SDK's writer refuses these):
