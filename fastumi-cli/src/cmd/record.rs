@@ -468,7 +468,8 @@ pub fn print_report(report: &SessionReport, json: bool) -> CmdResult {
             println!("session ended early: {r}");
         }
     }
-    let bad = report.writes.iter().any(|w| w.error.is_some())
+    let bad = report.ended_by_failure
+        || report.writes.iter().any(|w| w.error.is_some())
         || report
             .episodes
             .iter()

@@ -71,6 +71,10 @@ pub struct SessionReport {
     pub writes: Vec<WriteReport>,
     /// Why the session ended early (Ctrl-C, write failure), if it did.
     pub ended_by: Option<String>,
+    /// Whether what ended it was a failure (a disk that filled up, a file that could not be
+    /// written) rather than the operator (Ctrl-C): a command's exit status.
+    #[serde(default)]
+    pub ended_by_failure: bool,
 }
 
 /// Runs a session on a started or unstarted recorder (it is started here) and finishes it:
@@ -92,6 +96,7 @@ where
         episodes: Vec::new(),
         writes: Vec::new(),
         ended_by: None,
+        ended_by_failure: false,
     };
     if plan.validate_environment {
         let env = match rec.validate_environment().await {
@@ -120,6 +125,7 @@ where
         let summary = match summary {
             Ok(s) => s,
             Err(e) if matches!(e.kind(), ErrorKind::Cancelled | ErrorKind::Io) => {
+                report.ended_by_failure = e.kind() == ErrorKind::Io;
                 report.ended_by = Some(e.to_string());
                 break;
             }
@@ -169,6 +175,7 @@ where
     if report.ended_by.is_none()
         && let Some(w) = report.writes.iter().find(|w| w.io_error)
     {
+        report.ended_by_failure = true;
         report.ended_by = Some(format!(
             "episode {} could not be written: {}",
             w.index,
