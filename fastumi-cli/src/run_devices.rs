@@ -1,6 +1,9 @@
 //! Opens a rig file's arm, gripper and camera for `fastumi run` by backend name: simulated
-//! devices by default, the xArm (arm and its gripper on the arm's connection) and the V4L2
-//! camera by name. An arm or gripper backend crate that can be driven by the execution loop
+//! devices by default; the xArm (arm and its gripper on the arm's connection), the UR
+//! (RTDE + its servo program), the Robotiq 2F (URCap socket or Modbus RTU) and the V4L2
+//! camera by name. The Franka is not here: its arm must be driven from a loop on the
+//! robot's own 1 kHz clock (`fastumi replay --arm franka` does that), not the host clock
+//! `fastumi run` paces its loop with. An arm or gripper backend crate that can be driven by the execution loop
 //! adds one arm to [`open_arm`] or [`open_gripper`] (parsing its own settings with
 //! `DeviceSection::settings_as`); the registry (`registry.rs`) lists what exists.
 
@@ -31,12 +34,14 @@ pub struct RunDevices {
 }
 
 /// The arm backends `fastumi run` drives.
-pub const RUN_ARMS: &[&str] = &[SIM, XARM];
+pub const RUN_ARMS: &[&str] = &[SIM, XARM, UR];
 /// The gripper backends `fastumi run` drives.
-pub const RUN_GRIPPERS: &[&str] = &[SIM, XARM_GRIPPER];
+pub const RUN_GRIPPERS: &[&str] = &[SIM, XARM_GRIPPER, ROBOTIQ];
 
 const XARM: &str = "xarm";
 const XARM_GRIPPER: &str = "xarm-gripper";
+const UR: &str = "ur";
+const ROBOTIQ: &str = "robotiq";
 
 /// What the arm backend opened, besides the arm: the xArm's connection, which its gripper
 /// shares.
@@ -62,6 +67,28 @@ pub async fn open_run_devices(
 ) -> Result<RunDevices, String> {
     let (arm, extra) = open_arm(rig.arm.as_ref(), sim, clock).await?;
     let gripper = open_gripper(rig.gripper.as_ref(), sim, &extra, clock)?;
+    // The loop plans with `--robot`'s model and the adapter scales widths by `--gripper`'s
+    // profile: a device that is something else is refused, not driven with wrong numbers.
+    let arm_model = arm.model().map_err(|e| format!("[arm]: {e}"))?;
+    if arm_model.name != sim.model.name {
+        return Err(format!(
+            "[arm] {} is a {}, but the run plans for --robot {}: pass --robot {}",
+            backend(rig.arm.as_ref()),
+            arm_model.name,
+            sim.model.name,
+            arm_model.name
+        ));
+    }
+    let gripper_profile = gripper.profile().map_err(|e| format!("[gripper]: {e}"))?;
+    if gripper_profile.name != sim.profile.name {
+        return Err(format!(
+            "[gripper] {} has the profile {}, but the run uses --gripper {}: pass --gripper {}",
+            backend(rig.gripper.as_ref()),
+            gripper_profile.name,
+            sim.profile.name,
+            gripper_profile.name
+        ));
+    }
     let camera = if want_camera {
         Some(open_rig_camera(rig, sim_rig, clock)?)
     } else {
@@ -115,6 +142,21 @@ async fn open_arm(
                 .ok_or("[arm] xarm: connected but has no connection to share")?;
             Ok((Box::new(arm), ArmExtra::XArm(conn)))
         }
+        UR => {
+            let section = section.ok_or("no [arm] section")?;
+            let cfg = fastumi_ur::UrConfig::from_rig_section(section).map_err(|e| e.to_string())?;
+            // The controller does not say which arm it is over RTDE: the model is the
+            // run's, and it has to be a UR's.
+            if !sim.model.name.starts_with("ur") {
+                return Err(format!(
+                    "[arm] ur drives a Universal Robots arm, but the run plans for --robot {}: pass --robot ur5e",
+                    sim.model.name
+                ));
+            }
+            let arm = fastumi_ur::UrArm::new(cfg, sim.model.clone(), clock.clone())
+                .map_err(|e| format!("[arm] ur: {e}"))?;
+            Ok((Box::new(arm), ArmExtra::None))
+        }
         other => Err(format!(
             "[arm] backend {other:?} is not driven by `fastumi run` in this build (it drives {RUN_ARMS:?}; see `fastumi devices`)"
         )),
@@ -145,6 +187,13 @@ fn open_gripper(
                 Arc::new(clock.clone()),
             )
             .map_err(|e| e.to_string())?;
+            Ok(Box::new(g))
+        }
+        ROBOTIQ => {
+            let section = section.ok_or("no [gripper] section")?;
+            let g =
+                fastumi_robotiq::RobotiqGripper::from_rig_section(section, Arc::new(clock.clone()))
+                    .map_err(|e| format!("[gripper] robotiq: {e}"))?;
             Ok(Box::new(g))
         }
         other => Err(format!(

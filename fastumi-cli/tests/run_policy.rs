@@ -21,14 +21,25 @@ fn relaxed_loop(dir: &Path) -> String {
     p.display().to_string()
 }
 
-/// The run's JSON report, checked to have run clean with `min_chunks` chunks at least.
+/// The run's JSON report, checked to have run clean on the xArm 6 with `min_chunks` chunks
+/// at least.
 fn assert_clean_run(ok: bool, stdout: &str, stderr: &str, min_chunks: u64) -> serde_json::Value {
+    assert_clean_run_on("xarm6", ok, stdout, stderr, min_chunks)
+}
+
+fn assert_clean_run_on(
+    robot: &str,
+    ok: bool,
+    stdout: &str,
+    stderr: &str,
+    min_chunks: u64,
+) -> serde_json::Value {
     assert!(ok, "stdout:\n{stdout}\nstderr:\n{stderr}");
     let v: serde_json::Value = serde_json::from_str(stdout).unwrap();
     let e = &v["report"]["execution"];
     assert!(e["fault"].is_null(), "{}", e["fault"]);
     assert!(e["chunks"].as_u64().unwrap() >= min_chunks, "{e}");
-    assert_eq!(v["report"]["robot"], "xarm6");
+    assert_eq!(v["report"]["robot"], robot);
     for r in e["peak_ratio"].as_array().unwrap() {
         assert!(r.as_f64().unwrap() <= 1.0 + 1e-6, "{e}");
     }
@@ -262,5 +273,110 @@ fn a_rig_naming_the_xarm_backend_drives_the_xarm_controller_simulator() {
         err.contains("\"franka\"") && err.contains("fastumi run"),
         "{err}"
     );
+    drop(rt);
+}
+
+#[test]
+fn a_rig_naming_ur_and_robotiq_drives_their_simulators() {
+    use fastumi_robotiq::{RobotiqSim, RobotiqSimSettings};
+    use fastumi_sdk::sim::SimArmConfig;
+    use fastumi_ur::sim::{UrSimConfig, UrSimulator};
+    let model = fastumi_sdk::kinematics::robots::ur5e();
+    let profile = fastumi_sdk::GripperProfile::by_name("robotiq-2f85").unwrap();
+    let start = fastumi_policy::session::default_start_joints(&model, &profile).unwrap();
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(1)
+        .enable_all()
+        .build()
+        .unwrap();
+    // The UR controller simulator (RTDE, script interfaces) and a Robotiq 2F-85 behind its
+    // URCap socket, both on loopback; the arm starts at FastUMI's start pose.
+    let ur = rt
+        .block_on(UrSimulator::start(UrSimConfig {
+            arm: SimArmConfig {
+                initial_joints: Some(start.clone()),
+                ..Default::default()
+            },
+            ..UrSimConfig::ephemeral()
+        }))
+        .unwrap();
+    let gripper = RobotiqSim::new(
+        RobotiqSimSettings::fast(),
+        std::sync::Arc::new(fastumi_sdk::MonotonicClock::new()),
+    );
+    let listener = rt
+        .block_on(tokio::net::TcpListener::bind("127.0.0.1:0"))
+        .unwrap();
+    let urcap = listener.local_addr().unwrap();
+    rt.spawn(fastumi_robotiq::sim::serve_urcap(
+        listener,
+        gripper.clone(),
+        std::future::pending(),
+    ));
+    let a = ur.addrs();
+    let dir = tmp("ur");
+    let rig = dir.join("rig.toml");
+    let rig_text = format!(
+        "name = \"run-ur\"\n[camera]\nbackend = \"sim\"\n\
+         [arm]\nbackend = \"ur\"\n[arm.settings]\nhost = \"127.0.0.1\"\n\
+         rtde_port = {}\nscript_port = {}\nstream_slack_periods = 200.0\n\
+         [gripper]\nbackend = \"robotiq\"\n[gripper.settings]\ntransport = \"urcap\"\n\
+         address = \"{urcap}\"\n",
+        a.rtde.port(),
+        a.realtime.port()
+    );
+    std::fs::write(&rig, &rig_text).unwrap();
+    let onnx = dir.join("demo_policy.onnx");
+    std::fs::write(&onnx, fastumi_policy::DEMO_POLICY_ONNX).unwrap();
+    let run = |robot: &str, gripper: &str| {
+        fastumi(
+            &[
+                "run",
+                "--policy",
+                onnx.to_str().unwrap(),
+                "--rig",
+                rig.to_str().unwrap(),
+                "--robot",
+                robot,
+                "--gripper",
+                gripper,
+                "--duration",
+                "2",
+                "--execution-config",
+                &relaxed_loop(&dir),
+                "--json",
+            ],
+            &dir,
+        )
+    };
+    // The loop must plan with the arm's own model and the gripper's own profile.
+    let (ok, _, err) = run("xarm6", "robotiq-2f85");
+    assert!(!ok);
+    assert!(err.contains("--robot ur5e"), "{err}");
+    let (ok, _, err) = run("ur5e", "xarm-gripper");
+    assert!(!ok);
+    assert!(err.contains("--gripper robotiq-2f85"), "{err}");
+
+    let (ok, out, err) = run("ur5e", "robotiq-2f85");
+    let v = assert_clean_run_on("ur5e", ok, &out, &err, 5);
+    assert!(
+        v["report"]["execution"]["gripper_commands"]
+            .as_u64()
+            .unwrap()
+            >= 1,
+        "{v}"
+    );
+    // The commands went over the wire: the controller's joints moved, the gripper was
+    // asked to move.
+    let status = rt.block_on(ur.status());
+    let moved = status
+        .q
+        .iter()
+        .zip(&start)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0, f64::max);
+    assert!(moved > 0.01, "joints {:?} from {start:?}", status.q);
+    assert_eq!(status.limit_violations, 0);
+    assert!(gripper.requests() > 0);
     drop(rt);
 }
