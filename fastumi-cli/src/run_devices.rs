@@ -1,9 +1,8 @@
 //! Opens a rig file's arm, gripper and camera for `fastumi run` by backend name: simulated
 //! devices by default; the xArm (arm and its gripper on the arm's connection), the UR
-//! (RTDE + its servo program), the Robotiq 2F (URCap socket or Modbus RTU) and the V4L2
-//! camera by name. The Franka is not here: its arm must be driven from a loop on the
-//! robot's own 1 kHz clock (`fastumi replay --arm franka` does that), not the host clock
-//! `fastumi run` paces its loop with. An arm or gripper backend crate that can be driven by the execution loop
+//! (RTDE + its servo program), the Robotiq 2F (URCap socket or Modbus RTU), the Franka
+//! FR3 with the Franka Hand, and the V4L2 camera by name. A Franka's loop runs on the
+//! robot's own clock ([`RunDevices::loop_clock`]), as `fastumi replay --arm franka` does. An arm or gripper backend crate that can be driven by the execution loop
 //! adds one arm to [`open_arm`] or [`open_gripper`] (parsing its own settings with
 //! `DeviceSection::settings_as`); the registry (`registry.rs`) lists what exists.
 
@@ -12,7 +11,7 @@ use std::sync::Arc;
 use fastumi_policy::SimDevices;
 use fastumi_sdk::config::{DeviceSection, RigConfig};
 use fastumi_sdk::sim::{SimArm, SimArmConfig, SimGripper, SimRigConfig};
-use fastumi_sdk::{Arm, Gripper, MonotonicClock};
+use fastumi_sdk::{Arm, Clock, Gripper, MonotonicClock};
 
 use crate::rig_devices::{BoxedCamera, SIM, open_rig_camera};
 
@@ -31,23 +30,40 @@ pub struct RunDevices {
     pub camera: Option<BoxedCamera>,
     /// Backend names, for the report: arm, gripper, camera.
     pub backends: [String; 3],
+    /// The clock the loop must run on when it is not the host's: a Franka's robot time,
+    /// which its 1 kHz set-point pipeline is paced by.
+    pub loop_clock: Option<Arc<dyn Clock>>,
+    /// Settings the arm needs from the loop, applied over `--execution-config`.
+    pub loop_needs: Option<LoopNeeds>,
+}
+
+/// What an arm backend needs of the execution loop's settings.
+#[derive(Debug, Clone, Copy)]
+pub struct LoopNeeds {
+    /// At least this `safety.deadline_tolerance_periods`.
+    pub min_deadline_tolerance_periods: f64,
+    /// At most this `limit_fraction`.
+    pub max_limit_fraction: f64,
 }
 
 /// The arm backends `fastumi run` drives.
-pub const RUN_ARMS: &[&str] = &[SIM, XARM, UR];
+pub const RUN_ARMS: &[&str] = &[SIM, XARM, UR, FRANKA];
 /// The gripper backends `fastumi run` drives.
-pub const RUN_GRIPPERS: &[&str] = &[SIM, XARM_GRIPPER, ROBOTIQ];
+pub const RUN_GRIPPERS: &[&str] = &[SIM, XARM_GRIPPER, ROBOTIQ, FRANKA_HAND];
 
 const XARM: &str = "xarm";
 const XARM_GRIPPER: &str = "xarm-gripper";
 const UR: &str = "ur";
 const ROBOTIQ: &str = "robotiq";
+const FRANKA: &str = "franka";
+const FRANKA_HAND: &str = "franka-hand";
 
 /// What the arm backend opened, besides the arm: the xArm's connection, which its gripper
-/// shares.
+/// shares; a Franka's robot clock and what its loop needs.
 enum ArmExtra {
     None,
     XArm(fastumi_xarm::SharedConnection),
+    Franka(fastumi_franka::RobotClock, LoopNeeds),
 }
 
 fn backend(section: Option<&DeviceSection>) -> &str {
@@ -66,6 +82,10 @@ pub async fn open_run_devices(
     clock: &MonotonicClock,
 ) -> Result<RunDevices, String> {
     let (arm, extra) = open_arm(rig.arm.as_ref(), sim, clock).await?;
+    let (loop_clock, loop_needs) = match &extra {
+        ArmExtra::Franka(c, needs) => (Some(Arc::new(c.clone()) as Arc<dyn Clock>), Some(*needs)),
+        _ => (None, None),
+    };
     let gripper = open_gripper(rig.gripper.as_ref(), sim, &extra, clock)?;
     // The loop plans with `--robot`'s model and the adapter scales widths by `--gripper`'s
     // profile: a device that is something else is refused, not driven with wrong numbers.
@@ -107,6 +127,8 @@ pub async fn open_run_devices(
                 "none".into()
             },
         ],
+        loop_clock,
+        loop_needs,
     })
 }
 
@@ -157,6 +179,25 @@ async fn open_arm(
                 .map_err(|e| format!("[arm] ur: {e}"))?;
             Ok((Box::new(arm), ArmExtra::None))
         }
+        FRANKA => {
+            let section = section.ok_or("no [arm] section")?;
+            if sim.model.name != "franka_fr3" {
+                return Err(format!(
+                    "[arm] franka drives an FR3, but the run plans for --robot {}: pass --robot fr3",
+                    sim.model.name
+                ));
+            }
+            let cfg = fastumi_franka::FrankaConfig::from_rig_section(section)
+                .map_err(|e| e.to_string())?;
+            let needs = LoopNeeds {
+                min_deadline_tolerance_periods: cfg.loop_deadline_tolerance_periods(),
+                max_limit_fraction: fastumi_franka::RECOMMENDED_LIMIT_FRACTION,
+            };
+            let arm = fastumi_franka::FrankaArm::new(cfg, sim.model.clone())
+                .map_err(|e| format!("[arm] franka: {e}"))?;
+            let robot_clock = arm.clock();
+            Ok((Box::new(arm), ArmExtra::Franka(robot_clock, needs)))
+        }
         other => Err(format!(
             "[arm] backend {other:?} is not driven by `fastumi run` in this build (it drives {RUN_ARMS:?}; see `fastumi devices`)"
         )),
@@ -194,6 +235,19 @@ fn open_gripper(
             let g =
                 fastumi_robotiq::RobotiqGripper::from_rig_section(section, Arc::new(clock.clone()))
                     .map_err(|e| format!("[gripper] robotiq: {e}"))?;
+            Ok(Box::new(g))
+        }
+        FRANKA_HAND => {
+            let section = section.ok_or("no [gripper] section")?;
+            let cfg = fastumi_franka_hand::FrankaHandConfig::from_rig_section(section)
+                .map_err(|e| e.to_string())?;
+            // On the robot's time line when the arm is a Franka, like the loop.
+            let hand_clock: Arc<dyn Clock> = match extra {
+                ArmExtra::Franka(c, _) => Arc::new(c.clone()),
+                _ => Arc::new(clock.clone()),
+            };
+            let g = fastumi_franka_hand::FrankaHand::new(cfg, hand_clock)
+                .map_err(|e| format!("[gripper] franka-hand: {e}"))?;
             Ok(Box::new(g))
         }
         other => Err(format!(

@@ -255,7 +255,7 @@ fn a_rig_naming_the_xarm_backend_drives_the_xarm_controller_simulator() {
     // A backend `fastumi run` cannot drive is refused by name before anything connects.
     std::fs::write(
         &rig,
-        "name = \"run-ur\"\n[camera]\nbackend = \"sim\"\n[arm]\nbackend = \"franka\"\n",
+        "name = \"run-ur\"\n[camera]\nbackend = \"sim\"\n[arm]\nbackend = \"kuka\"\n",
     )
     .unwrap();
     let (ok, _, err) = fastumi(
@@ -270,7 +270,7 @@ fn a_rig_naming_the_xarm_backend_drives_the_xarm_controller_simulator() {
     );
     assert!(!ok);
     assert!(
-        err.contains("\"franka\"") && err.contains("fastumi run"),
+        err.contains("\"kuka\"") && err.contains("fastumi run"),
         "{err}"
     );
     drop(rt);
@@ -379,4 +379,62 @@ fn a_rig_naming_ur_and_robotiq_drives_their_simulators() {
     assert_eq!(status.limit_violations, 0);
     assert!(gripper.requests() > 0);
     drop(rt);
+}
+
+#[test]
+fn a_rig_naming_the_franka_drives_franka_sim_with_the_hand_on_robot_time() {
+    use fastumi_franka::sim::{FrankaSim, FrankaSimOptions, python_or_skip};
+    let Some(python) = python_or_skip("fastumi run on a Franka") else {
+        return;
+    };
+    let sim = FrankaSim::start(&FrankaSimOptions::new(python)).unwrap();
+    let dir = tmp("franka");
+    let rig = dir.join("rig.toml");
+    // franka-sim's settings (as `FrankaConfig::simulator`): no real-time kernel, a deeper
+    // set-point pipeline and a longer state watchdog for a simulator sharing the cores.
+    std::fs::write(
+        &rig,
+        format!(
+            "name = \"run-fr3\"\n[camera]\nbackend = \"sim\"\n\
+             [arm]\nbackend = \"franka\"\n[arm.settings]\naddress = \"{}\"\n\
+             realtime = \"ignore\"\nsetpoint_lead_ms = 60\nstate_timeout_ms = 1500\n\
+             [gripper]\nbackend = \"franka-hand\"\n[gripper.settings]\naddress = \"{}\"\n",
+            sim.robot_address, sim.gripper_address
+        ),
+    )
+    .unwrap();
+    let onnx = dir.join("demo_policy.onnx");
+    std::fs::write(&onnx, fastumi_policy::DEMO_POLICY_ONNX).unwrap();
+    let (ok, out, err) = fastumi(
+        &[
+            "run",
+            "--policy",
+            onnx.to_str().unwrap(),
+            "--rig",
+            rig.to_str().unwrap(),
+            "--robot",
+            "fr3",
+            "--gripper",
+            "franka-hand",
+            "--duration",
+            "2",
+            "--execution-config",
+            &relaxed_loop(&dir),
+            "--json",
+        ],
+        &dir,
+    );
+    let v = assert_clean_run_on("franka_fr3", ok, &out, &err, 5);
+    let e = &v["report"]["execution"];
+    // A 1 ms loop on robot time (the run's policy time), the Hand commanded.
+    assert!(
+        (e["period_s"].as_f64().unwrap() - 0.001).abs() < 1e-9,
+        "{e}"
+    );
+    assert!(e["duration_s"].as_f64().unwrap() >= 2.0, "{e}");
+    assert!(e["gripper_commands"].as_u64().unwrap() >= 1, "{e}");
+    eprintln!(
+        "franka-sim: {} cycles, {} chunks, {} s of robot time, tracking p50 {} mm",
+        e["cycles"], e["chunks"], e["duration_s"], v["report"]["tracking_mm"]["p50"]
+    );
 }

@@ -224,7 +224,7 @@ async fn drive<P: Policy + 'static>(
     policy: P,
     stats: PolicyStats,
     label: &str,
-    config: ExecutionConfig,
+    mut config: ExecutionConfig,
     bounds: RunBounds,
     stop_tx: watch::Sender<bool>,
     quiet: bool,
@@ -274,6 +274,19 @@ async fn drive<P: Policy + 'static>(
         let model = d.arm.model()?;
         let profile = d.gripper.profile()?;
         let kin = loop_kinematics(tcp_kinematics(&model, &profile)?);
+        if let Some(n) = d.loop_needs {
+            let s = &mut config.safety;
+            s.deadline_tolerance_periods = s
+                .deadline_tolerance_periods
+                .max(n.min_deadline_tolerance_periods);
+            config.limit_fraction = config.limit_fraction.min(n.max_limit_fraction);
+        }
+        // The loop on the arm's clock when it has one of its own (a Franka's robot time),
+        // else on the host's; the camera stays on the host's.
+        let loop_clock: std::sync::Arc<dyn Clock> = d
+            .loop_clock
+            .take()
+            .unwrap_or_else(|| std::sync::Arc::new(clock.clone()));
         run_policy(
             &mut d.arm,
             &mut d.gripper,
@@ -281,7 +294,7 @@ async fn drive<P: Policy + 'static>(
             policy,
             &stats,
             label,
-            &clock,
+            &loop_clock,
             kin,
             config,
             bounds,
