@@ -46,6 +46,50 @@ fn assert_clean_run_on(
     v
 }
 
+/// FastUMI's start pose on `robot` with `gripper`'s TCP, as joints.
+fn start_joints(robot: fastumi_sdk::ArmModel, gripper: &str) -> Vec<f64> {
+    let profile = fastumi_sdk::GripperProfile::by_name(gripper).unwrap();
+    fastumi_policy::session::default_start_joints(&robot, &profile).unwrap()
+}
+
+/// A runtime for the device simulators a test serves on loopback.
+fn simulator_runtime() -> tokio::runtime::Runtime {
+    tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(1)
+        .enable_all()
+        .build()
+        .unwrap()
+}
+
+/// `fastumi run` of the committed demo model for 2 s on `rig` (JSON report), with `args`.
+fn run_demo(dir: &Path, rig: &Path, args: &[&str]) -> (bool, String, String) {
+    let onnx = dir.join("demo_policy.onnx");
+    std::fs::write(&onnx, fastumi_policy::DEMO_POLICY_ONNX).unwrap();
+    let loop_config = relaxed_loop(dir);
+    let mut all = vec![
+        "run",
+        "--policy",
+        onnx.to_str().unwrap(),
+        "--rig",
+        rig.to_str().unwrap(),
+        "--duration",
+        "2",
+        "--execution-config",
+        &loop_config,
+        "--json",
+    ];
+    all.extend_from_slice(args);
+    fastumi(&all, dir)
+}
+
+/// The largest joint travel (rad) from `start` to `now`.
+fn travel(now: &[f64], start: &[f64]) -> f64 {
+    now.iter()
+        .zip(start)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0, f64::max)
+}
+
 #[test]
 fn an_onnx_model_drives_the_simulated_xarm6() {
     let dir = tmp("onnx");
@@ -181,13 +225,8 @@ fn a_rig_naming_the_xarm_backend_drives_the_xarm_controller_simulator() {
     use fastumi_sdk::sim::SimArmConfig;
     use fastumi_xarm::sim::{XArmSimConfig, XArmSimulator};
     let model = fastumi_sdk::kinematics::robots::xarm6();
-    let profile = fastumi_sdk::GripperProfile::by_name("xarm-gripper").unwrap();
-    let start = fastumi_policy::session::default_start_joints(&model, &profile).unwrap();
-    let rt = tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(1)
-        .enable_all()
-        .build()
-        .unwrap();
+    let start = start_joints(model.clone(), "xarm-gripper");
+    let rt = simulator_runtime();
     // The controller simulator on loopback, speaking the xArm wire protocol; the arm
     // starts at FastUMI's start pose, where the demo policy's goal is 8 cm away.
     let sim = rt
@@ -218,23 +257,7 @@ fn a_rig_naming_the_xarm_backend_drives_the_xarm_controller_simulator() {
         ),
     )
     .unwrap();
-    let onnx = dir.join("demo_policy.onnx");
-    std::fs::write(&onnx, fastumi_policy::DEMO_POLICY_ONNX).unwrap();
-    let (ok, out, err) = fastumi(
-        &[
-            "run",
-            "--policy",
-            onnx.to_str().unwrap(),
-            "--rig",
-            rig.to_str().unwrap(),
-            "--duration",
-            "2",
-            "--execution-config",
-            &relaxed_loop(&dir),
-            "--json",
-        ],
-        &dir,
-    );
+    let (ok, out, err) = run_demo(&dir, &rig, &[]);
     let v = assert_clean_run(ok, &out, &err, 5);
     assert!(
         v["report"]["execution"]["gripper_commands"]
@@ -245,12 +268,7 @@ fn a_rig_naming_the_xarm_backend_drives_the_xarm_controller_simulator() {
     );
     // The simulated controller's own joints moved: the commands went over the wire.
     let now = sim.arm_probe().positions();
-    let moved = now
-        .iter()
-        .zip(&start)
-        .map(|(a, b)| (a - b).abs())
-        .fold(0.0, f64::max);
-    assert!(moved > 0.01, "joints {now:?} from {start:?}");
+    assert!(travel(&now, &start) > 0.01, "joints {now:?} from {start:?}");
 
     // A backend `fastumi run` cannot drive is refused by name before anything connects.
     std::fs::write(
@@ -258,16 +276,7 @@ fn a_rig_naming_the_xarm_backend_drives_the_xarm_controller_simulator() {
         "name = \"run-ur\"\n[camera]\nbackend = \"sim\"\n[arm]\nbackend = \"kuka\"\n",
     )
     .unwrap();
-    let (ok, _, err) = fastumi(
-        &[
-            "run",
-            "--policy",
-            onnx.to_str().unwrap(),
-            "--rig",
-            rig.to_str().unwrap(),
-        ],
-        &dir,
-    );
+    let (ok, _, err) = run_demo(&dir, &rig, &[]);
     assert!(!ok);
     assert!(
         err.contains("\"kuka\"") && err.contains("fastumi run"),
@@ -281,14 +290,8 @@ fn a_rig_naming_ur_and_robotiq_drives_their_simulators() {
     use fastumi_robotiq::{RobotiqSim, RobotiqSimSettings};
     use fastumi_sdk::sim::SimArmConfig;
     use fastumi_ur::sim::{UrSimConfig, UrSimulator};
-    let model = fastumi_sdk::kinematics::robots::ur5e();
-    let profile = fastumi_sdk::GripperProfile::by_name("robotiq-2f85").unwrap();
-    let start = fastumi_policy::session::default_start_joints(&model, &profile).unwrap();
-    let rt = tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(1)
-        .enable_all()
-        .build()
-        .unwrap();
+    let start = start_joints(fastumi_sdk::kinematics::robots::ur5e(), "robotiq-2f85");
+    let rt = simulator_runtime();
     // The UR controller simulator (RTDE, script interfaces) and a Robotiq 2F-85 behind its
     // URCap socket, both on loopback; the arm starts at FastUMI's start pose.
     let ur = rt
@@ -326,28 +329,8 @@ fn a_rig_naming_ur_and_robotiq_drives_their_simulators() {
         a.realtime.port()
     );
     std::fs::write(&rig, &rig_text).unwrap();
-    let onnx = dir.join("demo_policy.onnx");
-    std::fs::write(&onnx, fastumi_policy::DEMO_POLICY_ONNX).unwrap();
     let run = |robot: &str, gripper: &str| {
-        fastumi(
-            &[
-                "run",
-                "--policy",
-                onnx.to_str().unwrap(),
-                "--rig",
-                rig.to_str().unwrap(),
-                "--robot",
-                robot,
-                "--gripper",
-                gripper,
-                "--duration",
-                "2",
-                "--execution-config",
-                &relaxed_loop(&dir),
-                "--json",
-            ],
-            &dir,
-        )
+        run_demo(&dir, &rig, &["--robot", robot, "--gripper", gripper])
     };
     // The loop must plan with the arm's own model and the gripper's own profile.
     let (ok, _, err) = run("xarm6", "robotiq-2f85");
@@ -369,13 +352,11 @@ fn a_rig_naming_ur_and_robotiq_drives_their_simulators() {
     // The commands went over the wire: the controller's joints moved, the gripper was
     // asked to move.
     let status = rt.block_on(ur.status());
-    let moved = status
-        .q
-        .iter()
-        .zip(&start)
-        .map(|(a, b)| (a - b).abs())
-        .fold(0.0, f64::max);
-    assert!(moved > 0.01, "joints {:?} from {start:?}", status.q);
+    assert!(
+        travel(&status.q, &start) > 0.01,
+        "joints {:?} from {start:?}",
+        status.q
+    );
     assert_eq!(status.limit_violations, 0);
     assert!(gripper.requests() > 0);
     drop(rt);
@@ -403,27 +384,7 @@ fn a_rig_naming_the_franka_drives_franka_sim_with_the_hand_on_robot_time() {
         ),
     )
     .unwrap();
-    let onnx = dir.join("demo_policy.onnx");
-    std::fs::write(&onnx, fastumi_policy::DEMO_POLICY_ONNX).unwrap();
-    let (ok, out, err) = fastumi(
-        &[
-            "run",
-            "--policy",
-            onnx.to_str().unwrap(),
-            "--rig",
-            rig.to_str().unwrap(),
-            "--robot",
-            "fr3",
-            "--gripper",
-            "franka-hand",
-            "--duration",
-            "2",
-            "--execution-config",
-            &relaxed_loop(&dir),
-            "--json",
-        ],
-        &dir,
-    );
+    let (ok, out, err) = run_demo(&dir, &rig, &["--robot", "fr3", "--gripper", "franka-hand"]);
     let v = assert_clean_run_on("franka_fr3", ok, &out, &err, 5);
     let e = &v["report"]["execution"];
     // A 1 ms loop on robot time (the run's policy time), the Hand commanded.
