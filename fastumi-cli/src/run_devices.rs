@@ -2,8 +2,9 @@
 //! devices by default; the xArm (arm and its gripper on the arm's connection), the UR
 //! (RTDE + its servo program), the Robotiq 2F (URCap socket or Modbus RTU), the Franka
 //! FR3 with the Franka Hand, and the V4L2 camera by name. A Franka's loop runs on the
-//! robot's own clock ([`RunDevices::loop_clock`]), as `fastumi replay --arm franka` does. An arm or gripper backend crate that can be driven by the execution loop
-//! adds one arm to [`open_arm`] or [`open_gripper`] (parsing its own settings with
+//! robot's own clock ([`RunDevices::loop_clock`]), as `fastumi replay --arm franka` does.
+//! An arm or gripper backend crate that can be driven by the execution loop adds one arm
+//! to [`open_arm`] or [`open_gripper`] (parsing its own settings with
 //! `DeviceSection::settings_as`); the registry (`registry.rs`) lists what exists.
 
 use std::sync::Arc;
