@@ -61,23 +61,23 @@ fn simulator_runtime() -> tokio::runtime::Runtime {
         .unwrap()
 }
 
-/// `fastumi run` of the committed demo model for 2 s on `rig` (JSON report), with `args`.
-fn run_demo(dir: &Path, rig: &Path, args: &[&str]) -> (bool, String, String) {
+/// `fastumi run` of the committed demo model for 2 s on `rig` (default: the all-simulated
+/// rig), JSON report, with `args`.
+fn run_demo(dir: &Path, rig: Option<&Path>, args: &[&str]) -> (bool, String, String) {
     let onnx = dir.join("demo_policy.onnx");
     std::fs::write(&onnx, fastumi_policy::DEMO_POLICY_ONNX).unwrap();
     let loop_config = relaxed_loop(dir);
-    let mut all = vec![
-        "run",
-        "--policy",
-        onnx.to_str().unwrap(),
-        "--rig",
-        rig.to_str().unwrap(),
+    let mut all = vec!["run", "--policy", onnx.to_str().unwrap()];
+    if let Some(rig) = rig {
+        all.extend(["--rig", rig.to_str().unwrap()]);
+    }
+    all.extend([
         "--duration",
         "2",
         "--execution-config",
         &loop_config,
         "--json",
-    ];
+    ]);
     all.extend_from_slice(args);
     fastumi(&all, dir)
 }
@@ -93,21 +93,7 @@ fn travel(now: &[f64], start: &[f64]) -> f64 {
 #[test]
 fn an_onnx_model_drives_the_simulated_xarm6() {
     let dir = tmp("onnx");
-    let model = dir.join("demo_policy.onnx");
-    std::fs::write(&model, fastumi_policy::DEMO_POLICY_ONNX).unwrap();
-    let (ok, out, err) = fastumi(
-        &[
-            "run",
-            "--policy",
-            model.to_str().unwrap(),
-            "--duration",
-            "2",
-            "--execution-config",
-            &relaxed_loop(&dir),
-            "--json",
-        ],
-        &dir,
-    );
+    let (ok, out, err) = run_demo(&dir, None, &[]);
     let v = assert_clean_run(ok, &out, &err, 5);
     assert!(v["report"]["inferences"].as_u64().unwrap() >= 5);
 }
@@ -257,7 +243,7 @@ fn a_rig_naming_the_xarm_backend_drives_the_xarm_controller_simulator() {
         ),
     )
     .unwrap();
-    let (ok, out, err) = run_demo(&dir, &rig, &[]);
+    let (ok, out, err) = run_demo(&dir, Some(&rig), &[]);
     let v = assert_clean_run(ok, &out, &err, 5);
     assert!(
         v["report"]["execution"]["gripper_commands"]
@@ -276,7 +262,7 @@ fn a_rig_naming_the_xarm_backend_drives_the_xarm_controller_simulator() {
         "name = \"run-ur\"\n[camera]\nbackend = \"sim\"\n[arm]\nbackend = \"kuka\"\n",
     )
     .unwrap();
-    let (ok, _, err) = run_demo(&dir, &rig, &[]);
+    let (ok, _, err) = run_demo(&dir, Some(&rig), &[]);
     assert!(!ok);
     assert!(
         err.contains("\"kuka\"") && err.contains("fastumi run"),
@@ -330,7 +316,7 @@ fn a_rig_naming_ur_and_robotiq_drives_their_simulators() {
     );
     std::fs::write(&rig, &rig_text).unwrap();
     let run = |robot: &str, gripper: &str| {
-        run_demo(&dir, &rig, &["--robot", robot, "--gripper", gripper])
+        run_demo(&dir, Some(&rig), &["--robot", robot, "--gripper", gripper])
     };
     // The loop must plan with the arm's own model and the gripper's own profile.
     let (ok, _, err) = run("xarm6", "robotiq-2f85");
@@ -384,7 +370,11 @@ fn a_rig_naming_the_franka_drives_franka_sim_with_the_hand_on_robot_time() {
         ),
     )
     .unwrap();
-    let (ok, out, err) = run_demo(&dir, &rig, &["--robot", "fr3", "--gripper", "franka-hand"]);
+    let (ok, out, err) = run_demo(
+        &dir,
+        Some(&rig),
+        &["--robot", "fr3", "--gripper", "franka-hand"],
+    );
     let v = assert_clean_run_on("franka_fr3", ok, &out, &err, 5);
     let e = &v["report"]["execution"];
     // A 1 ms loop on robot time (the run's policy time), the Hand commanded.
